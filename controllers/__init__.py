@@ -1,0 +1,1 @@
+"""Controllers of the catheter: they see measurements and references, never the simulator."""

@@ -1,0 +1,1 @@
+"""Benchmarks gathered by ``catheter-twin bench``: each module has ``run(quick) -> dict``."""

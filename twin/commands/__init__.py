@@ -1,0 +1,1 @@
+"""Sub-commands of ``catheter-twin``, one module per area."""
