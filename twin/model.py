@@ -155,6 +155,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
 
     body_r = params.rig.body_outer_diameter_m / 2.0
     tube_r = params.tube.outer_diameter_m / 2.0
+    marker_r = params.rig.tip_marker_diameter_m / 2.0
 
     base = spec.worldbody.add_body(name="catheter_base")
     base.add_site(name="base", pos=[0, 0, 0], size=[0.0005, 0, 0], group=4)
@@ -179,14 +180,17 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
             size=[tube_r, 0, 0],
             contype=0,
             conaffinity=0,
-            group=3,
+            group=1,
             mass=0,
-            rgba=[0.6, 0.6, 0.65, 1],
+            material="catheter_white",
         )
+        # The white assembly stops short of the tip so that no part of it can hide the black tip
+        # ball from a side view: its cap ends where the ball begins (only the bare tube joins them).
+        body_end = length - marker_r - body_r if i == n_links - 1 else length
         body.add_geom(
             name=f"body_{i:02d}",
             type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-            fromto=[0, 0, 0, 0, 0, length],
+            fromto=[0, 0, 0, 0, 0, max(body_end, 0.0)],
             size=[body_r, 0, 0],
             contype=0,
             conaffinity=0,
@@ -209,7 +213,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
                 name="tip_marker",
                 type=mujoco.mjtGeom.mjGEOM_SPHERE,
                 pos=[0, 0, length],
-                size=[params.rig.tip_marker_diameter_m / 2.0, 0, 0],
+                size=[marker_r, 0, 0],
                 contype=0,
                 conaffinity=0,
                 group=1,

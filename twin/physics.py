@@ -1,0 +1,50 @@
+"""Guarded MuJoCo stepping: a warning or a non-finite state becomes a :class:`PhysicsError`.
+
+MuJoCo reports trouble (bad qacc, unstable simulation, too many contacts) through ``data.warning``
+counters and carries on with a reset state; a twin that silently resets is worse than one that stops
+and says when it went wrong (dm_control's ``check_invalid_state`` does the same).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from twin.errors import PhysicsError
+
+__all__ = ["step", "check_state", "flush_subnormal_velocities"]
+
+_WARNING_NAMES = {
+    int(w.value): name
+    for name, w in mujoco.mjtWarning.__members__.items()
+    if name != "mjNWARNING"
+}
+
+
+def check_state(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Raise :class:`PhysicsError` if MuJoCo warned or the state is not finite."""
+    for index, name in _WARNING_NAMES.items():
+        if index < len(data.warning) and data.warning[index].number > 0:
+            raise PhysicsError(
+                f"MuJoCo warning {name} at t = {data.time:.6f} s "
+                f"(count {data.warning[index].number}, info {data.warning[index].lastinfo})"
+            )
+    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        raise PhysicsError(f"non-finite state at t = {data.time:.6f} s")
+
+
+def step(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
+    """``mj_step`` ``nstep`` times, then :func:`check_state`."""
+    mujoco.mj_step(model, data, nstep)
+    check_state(model, data)
+
+
+def flush_subnormal_velocities(data: mujoco.MjData, floor: float = 1e-200) -> None:
+    """Zero joint velocities below ``floor``.
+
+    Undriven joints' velocities can decay into subnormal floats, which slowed ``mj_step`` 12x in a
+    prototype (mujoco-modeling.md section 6); flushing them changes nothing physical.
+    """
+    small = np.abs(data.qvel) < floor
+    if small.any():
+        data.qvel[small] = 0.0
