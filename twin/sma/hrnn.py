@@ -1,0 +1,647 @@
+"""Hysteretic recurrent neural networks (HRNN) of the SMA tendons (thesis chapter 3).
+
+Two networks live here:
+
+* :class:`TwoPhaseHRNN`, the scalar-input hysteron network of (3.3)-(3.4) (a smooth Preisach model).
+* :class:`ThreePhaseHRNN`, the stress/temperature network of three-phase neurons (3.11)-(3.26),
+  equations.md section 1.5, in the stress-based (series, (3.19)/(3.23)) and the strain-based
+  (parallel, (3.24)-(3.26)) representations.
+
+Both are vectorised over neurons (last axis) and over any leading tendon axis: neuron parameters of
+shape ``(n,)`` describe one network, ``(n_tendons, n)`` one network per tendon. Temperatures are
+kelvin, stresses pascal. Sigmoids are :func:`scipy.special.expit`, so no overflow warnings for any
+finite input, and every phase fraction stays in [0, 1] by construction (each update is a convex
+combination of two sigmoid values).
+
+Simplifications of the thesis used throughout (equations.md 1.5): T_r = T_f (3.20), which makes the
+temperature state memoryless, f_A(k) = S(chi_a (T(k) - T_f)); b_f = sigma_M+/- - a_f T_f (3.21);
+Delta sigma_A = Delta sigma_M+/- = Delta sigma (3.22). So each neuron has four parameters (T_f, a_f,
+sigma_M+/-, Delta sigma) and a weight w whose square enters the output.
+
+Loop shaping: chi_m = 1e-6 /Pa and chi_a = 5 /K by default (equations.md 2 and 5: chi_m = 1e-5 /Pa
+chatters in the coupled loop; hrnn-fitting.md: chi_m = 1e-7 /Pa fits the tensile data slightly
+better but softer values bleed detwinned strain in the loop). The value is a field of the neuron
+set, saved with it, so the fit and the loop always use the same one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from scipy.special import expit
+
+from twin.errors import DataFileError, InvalidInput, InvalidParameter
+
+__all__ = [
+    "HRNN_SCHEMA",
+    "HRNN_SCHEMA_VERSION",
+    "HRNN_UNITS",
+    "TwoPhaseHRNN",
+    "ThreePhaseNeurons",
+    "ThreePhaseState",
+    "ThreePhaseHRNN",
+    "save_hrnn",
+    "load_hrnn",
+]
+
+HRNN_SCHEMA = "catheter-twin/hrnn-three-phase"
+HRNN_SCHEMA_VERSION = 1
+HRNN_UNITS: dict[str, str] = {
+    "temperature_f_k": "K",
+    "slope_pa_k": "Pa/K",
+    "sigma_twinned_pa": "Pa",
+    "width_pa": "Pa",
+    "weight": "1 (output uses weight**2)",
+    "fixed_detwinned_weight": "1 (output uses weight**2)",
+    "fixed_austenite_weight": "1 (output uses weight**2)",
+    "chi_m_per_pa": "1/Pa",
+    "chi_a_per_k": "1/K",
+    "e_austenite_pa": "Pa",
+    "e_martensite_pa": "Pa",
+    "transformation_strain": "1",
+}
+
+Representation = Literal["series", "parallel"]
+_ARRAY_FIELDS = ("temperature_f_k", "slope_pa_k", "sigma_twinned_pa", "width_pa", "weight")
+_BATCH_FIELDS = ("fixed_detwinned_weight", "fixed_austenite_weight")
+_SCALAR_FIELDS = (
+    "chi_m_per_pa",
+    "chi_a_per_k",
+    "e_austenite_pa",
+    "e_martensite_pa",
+    "transformation_strain",
+)
+
+
+def _finite_array(name: str, value: Any) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameter(f"{name}: not a numeric array ({exc})") from None
+    if not np.all(np.isfinite(arr)):
+        raise InvalidParameter(f"{name}: contains non-finite values; all must be finite")
+    return arr
+
+
+# --------------------------------------------------------------------------------------------
+# Two-phase network (3.3)-(3.4)
+# --------------------------------------------------------------------------------------------
+
+
+class TwoPhaseHRNN:
+    """Network of two-phase hysteretic neurons, implements (3.3) and (3.4).
+
+    Neuron i switches on near ``alpha_i`` when the input rises and off near ``beta_i < alpha_i``
+    when it falls: ``f_i(k) = [1 - f_i(k-1)] S(chi (u(k) - alpha_i)) + f_i(k-1) S(chi (u(k) -
+    beta_i))`` (3.3); the output is ``y(k) = sum_i w_i^2 f_i(k)`` (3.4). For large ``chi`` this is a
+    Preisach model (return-point memory and wiping-out).
+
+    Args:
+        alpha: Switch-on thresholds, shape ``(n,)`` or ``(batch, n)``.
+        beta: Switch-off thresholds, same shape, ``beta < alpha``.
+        weight: Weights w (output uses w**2), same shape.
+        chi: Sigmoid sharpness [1/input unit], > 0.
+    """
+
+    def __init__(
+        self, alpha: Any, beta: Any, weight: Any, chi: float = 100.0, initial_fraction: float = 0.0
+    ) -> None:
+        self.alpha = _finite_array("alpha", alpha)
+        self.beta = _finite_array("beta", beta)
+        self.weight = _finite_array("weight", weight)
+        if not (self.alpha.shape == self.beta.shape == self.weight.shape) or self.alpha.ndim < 1:
+            raise InvalidParameter(
+                f"alpha, beta, weight: shapes {self.alpha.shape}, {self.beta.shape}, "
+                f"{self.weight.shape} must be equal and at least 1-d"
+            )
+        if np.any(self.beta >= self.alpha):
+            raise InvalidParameter("beta: every beta_i must be below alpha_i (3.3)")
+        if not (math.isfinite(chi) and chi > 0):
+            raise InvalidParameter(f"chi = {chi!r}: must be finite and > 0")
+        self.chi = float(chi)
+        self._w2 = self.weight**2
+        self.f = np.empty_like(self.alpha)
+        self.reset(initial_fraction)
+
+    def reset(self, fraction: float = 0.0) -> None:
+        """Set every neuron's state to ``fraction`` in [0, 1] (0: all off, negative saturation)."""
+        if not (0.0 <= fraction <= 1.0):
+            raise InvalidInput(f"fraction = {fraction!r}: must lie in [0, 1]")
+        self.f.fill(fraction)
+
+    def update(self, u: Any) -> np.ndarray:
+        """Advance one step with input ``u`` (scalar or batch shape); returns the output (3.4)."""
+        uu = np.asarray(u, dtype=float)
+        if not np.all(np.isfinite(uu)):
+            raise InvalidInput(f"input u = {u!r}: must be finite")
+        uu = uu[..., None]
+        s_on = expit(self.chi * (uu - self.alpha))
+        s_off = expit(self.chi * (uu - self.beta))
+        f = s_on + self.f * (s_off - s_on)
+        np.clip(f, 0.0, 1.0, out=self.f)
+        return self.output()
+
+    def output(self) -> np.ndarray:
+        """Network output ``sum w^2 f`` (3.4), per batch entry."""
+        return np.sum(self._w2 * self.f, axis=-1)
+
+    def run(self, inputs: Any) -> np.ndarray:
+        """Outputs for a sequence of inputs (first axis time), starting from the present state."""
+        seq = np.asarray(inputs, dtype=float)
+        return np.array([self.update(u) for u in seq])
+
+
+# --------------------------------------------------------------------------------------------
+# Three-phase neurons (3.11)-(3.26)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ThreePhaseNeurons:
+    """Parameters of a set of three-phase neurons (3.11)-(3.22).
+
+    Arrays of shape ``(n,)`` (one network) or ``(n_tendons, n)`` (one network per tendon).
+
+    Attributes:
+        temperature_f_k: T_f = T_r [K] (3.20).
+        slope_pa_k: a_f [Pa/K], the stress-temperature slope of the thresholds (3.17).
+        sigma_twinned_pa: sigma_M+/- [Pa], the detwinning stress of twinned martensite (3.17).
+        width_pa: Delta sigma [Pa] > 0, the stress hysteresis width (3.18), (3.22).
+        weight: w, the output uses w**2 (3.23), (3.26).
+        chi_m_per_pa: Stress sigmoid sharpness chi_m [1/Pa] (3.12).
+        chi_a_per_k: Temperature sigmoid sharpness chi_a [1/K] (3.13).
+        e_austenite_pa: E_A [Pa] (Table 2.1).
+        e_martensite_pa: E_M [Pa] (Table 2.1).
+        transformation_strain: eps_T (Table 2.1).
+        fixed_detwinned_weight: Weight of the fixed always-M+ neuron of section 3.8.3, per tendon
+            (shape ``()`` or ``(n_tendons,)``); 0 means absent.
+        fixed_austenite_weight: Weight of the fixed always-austenite neuron of section 3.8.3.
+    """
+
+    temperature_f_k: np.ndarray
+    slope_pa_k: np.ndarray
+    sigma_twinned_pa: np.ndarray
+    width_pa: np.ndarray
+    weight: np.ndarray
+    chi_m_per_pa: float = 1e-6
+    chi_a_per_k: float = 5.0
+    e_austenite_pa: float = 70e9
+    e_martensite_pa: float = 30e9
+    transformation_strain: float = 0.053
+    fixed_detwinned_weight: np.ndarray = field(default_factory=lambda: np.zeros(()))
+    fixed_austenite_weight: np.ndarray = field(default_factory=lambda: np.zeros(()))
+
+    def __post_init__(self) -> None:
+        arrays = {}
+        for name in _ARRAY_FIELDS:
+            arr = _finite_array(name, getattr(self, name))
+            arr.setflags(write=False)
+            arrays[name] = arr
+            object.__setattr__(self, name, arr)
+        shape = arrays["temperature_f_k"].shape
+        if len(shape) not in (1, 2) or shape[-1] < 1:
+            raise InvalidParameter(
+                f"temperature_f_k: shape {shape}; expected (n,) or (n_tendons, n) with n >= 1"
+            )
+        for name, arr in arrays.items():
+            if arr.shape != shape:
+                raise InvalidParameter(
+                    f"{name}: shape {arr.shape} differs from temperature_f_k's {shape}"
+                )
+        if np.any(arrays["width_pa"] <= 0):
+            raise InvalidParameter(
+                f"width_pa: min {arrays['width_pa'].min()!r} Pa; Delta sigma must be > 0 (3.22)"
+            )
+        if np.any(arrays["temperature_f_k"] <= 0):
+            raise InvalidParameter(
+                f"temperature_f_k: min {arrays['temperature_f_k'].min()!r} K; must be > 0 K"
+            )
+        for name in _BATCH_FIELDS:
+            arr = _finite_array(name, getattr(self, name))
+            if arr.shape not in ((), shape[:-1]):
+                raise InvalidParameter(
+                    f"{name}: shape {arr.shape}; expected () or the tendon shape {shape[:-1]}"
+                )
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        for name in _SCALAR_FIELDS:
+            value = getattr(self, name)
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise InvalidParameter(f"{name} = {value!r}: must be a number") from None
+            low_ok = v >= 0 if name == "transformation_strain" else v > 0
+            if not (math.isfinite(v) and low_ok):
+                allowed = ">= 0" if name == "transformation_strain" else "> 0"
+                raise InvalidParameter(f"{name} = {value!r}: must be finite and {allowed}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Shape of the neuron arrays, ``(n,)`` or ``(n_tendons, n)``."""
+        return tuple(self.temperature_f_k.shape)
+
+    @property
+    def n_neurons(self) -> int:
+        """Number of transforming neurons per network (fixed neurons not counted)."""
+        return self.shape[-1]
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Tendon shape: ``()`` or ``(n_tendons,)``."""
+        return self.shape[:-1]
+
+    def stacked(self, n_tendons: int) -> ThreePhaseNeurons:
+        """The same network repeated for ``n_tendons`` tendons, arrays of shape (n_tendons, n)."""
+        if self.temperature_f_k.ndim != 1:
+            raise InvalidInput(f"stacked: neurons already have tendon shape {self.batch_shape}")
+        if n_tendons < 1:
+            raise InvalidInput(f"n_tendons = {n_tendons!r}: must be >= 1")
+        kw: dict[str, Any] = {n: np.tile(getattr(self, n), (n_tendons, 1)) for n in _ARRAY_FIELDS}
+        kw.update({n: np.full(n_tendons, float(getattr(self, n))) for n in _BATCH_FIELDS})
+        kw.update({n: getattr(self, n) for n in _SCALAR_FIELDS})
+        return ThreePhaseNeurons(**kw)
+
+    def replace(self, **changes: Any) -> ThreePhaseNeurons:
+        """A copy with some fields changed (validated again)."""
+        d = self.to_arrays()
+        d.update(changes)
+        return ThreePhaseNeurons(**d)
+
+    def to_arrays(self) -> dict[str, Any]:
+        """All fields as a dict (arrays copied, scalars as floats)."""
+        d: dict[str, Any] = {n: np.array(getattr(self, n)) for n in _ARRAY_FIELDS + _BATCH_FIELDS}
+        d.update({n: getattr(self, n) for n in _SCALAR_FIELDS})
+        return d
+
+    @classmethod
+    def equivalent(
+        cls,
+        temperature_f_k: float = 298.15,
+        slope_pa_k: float = 3.5e6,
+        sigma_twinned_pa: float = 40e6,
+        width_pa: float = 60e6,
+        **kw: Any,
+    ) -> ThreePhaseNeurons:
+        """The single neuron equivalent to Table 2.1 (equations.md 1.5): T_f = 25 C, a_f = 3.5
+        MPa/K, Delta sigma = 60 MPa, sigma_M+/- = 40 MPa, w = 1."""
+        return cls(
+            temperature_f_k=np.array([temperature_f_k]),
+            slope_pa_k=np.array([slope_pa_k]),
+            sigma_twinned_pa=np.array([sigma_twinned_pa]),
+            width_pa=np.array([width_pa]),
+            weight=np.ones(1),
+            **kw,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ThreePhaseState:
+    """A copy of the state of a :class:`ThreePhaseHRNN` (controller look-ahead, section 4.3)."""
+
+    f_m: np.ndarray
+    f_a: np.ndarray
+    sigma_neuron_pa: np.ndarray
+
+
+class ThreePhaseHRNN:
+    """Stateful network of three-phase neurons, vectorised over a leading tendon axis.
+
+    State per neuron: f_M+ (``f_m``, stress-driven, (3.12)) and f_A (``f_a``, temperature-driven,
+    (3.13)), arrays of the neuron shape. Phase fractions (3.14)-(3.16): x_M+ = f_M+,
+    x_A = (1 - f_M+) f_A, x_M+/- = (1 - f_M+)(1 - f_A).
+
+    Args:
+        neurons: The neuron parameters.
+        representation: ``"series"`` (stress-based, output :meth:`strain`, (3.19)/(3.23); every
+            neuron sees the tendon stress sigma(k)) or ``"parallel"`` (strain-based, output
+            :meth:`stress`, (3.24)-(3.26); every neuron sees the tendon strain and its own stress
+            sigma_i(k-1), which :meth:`update` uses when ``stress_pa`` is None).
+    """
+
+    def __init__(self, neurons: ThreePhaseNeurons, representation: Representation = "series"):
+        if representation not in ("series", "parallel"):
+            raise InvalidParameter(
+                f"representation = {representation!r}; expected 'series' or 'parallel'"
+            )
+        self.neurons = neurons
+        self.representation: Representation = representation
+        shape = neurons.shape
+        self._batch = neurons.batch_shape
+        nz = neurons
+        self._tf = nz.temperature_f_k
+        self._af = nz.slope_pa_k
+        self._s0 = nz.sigma_twinned_pa
+        self._chi_m = nz.chi_m_per_pa
+        self._chi_a = nz.chi_a_per_k
+        self._chi_width = nz.chi_m_per_pa * nz.width_pa
+        self._w2 = nz.weight**2
+        self._wd2 = nz.fixed_detwinned_weight**2
+        self._wa2 = nz.fixed_austenite_weight**2
+        self._inv_em = 1.0 / nz.e_martensite_pa
+        self._dinv = 1.0 / nz.e_austenite_pa - 1.0 / nz.e_martensite_pa
+        self._eps_t = nz.transformation_strain
+        self.f_m = np.ones(shape)
+        self.f_a = np.zeros(shape)
+        self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
+        self._b1 = np.empty(shape)
+        self._b2 = np.empty(shape)
+        self._b3 = np.empty(shape)
+
+    # -- state ---------------------------------------------------------------------------------
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return self._batch
+
+    def _batch_values(self, name: str, value: Any) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != () and arr.shape != self._batch:
+            raise InvalidInput(
+                f"{name}: shape {arr.shape}; expected a scalar or the tendon shape {self._batch}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInput(f"{name} = {value!r}: must be finite")
+        return arr
+
+    def reset(
+        self,
+        temperature_k: Any,
+        stress_pa: Any = 0.0,
+        *,
+        state: Literal["detwinned", "austenite", "twinned", "cooled"] = "detwinned",
+        detwinned_fraction: float = 1.0,
+        cooling_start_k: float = 413.15,
+        cooling_step_k: float = 0.1,
+    ) -> None:
+        """Set the state.
+
+        Args:
+            temperature_k: Present temperature [K] (scalar or per tendon); sets f_A = S(chi_a
+                (T - T_f)) except for ``state="austenite"``.
+            stress_pa: Present stress [Pa]; used by ``"cooled"`` and as sigma(k-1) of the parallel
+                representation.
+            state: ``"detwinned"``: f_M+ = ``detwinned_fraction`` (1: fully detwinned, the
+                prestrained tendon); ``"twinned"``: f_M+ = 0; ``"austenite"``: f_M+ = 0, f_A = 1;
+                ``"cooled"``: austenite at ``cooling_start_k``, then cooled at constant
+                ``stress_pa`` to ``temperature_k`` in ``cooling_step_k`` steps (hrnn-fitting.md).
+            detwinned_fraction: f_M+ for ``state="detwinned"``, in [0, 1].
+        """
+        t = self._batch_values("temperature_k", temperature_k)
+        s = self._batch_values("stress_pa", stress_pa)
+        if not (0.0 <= detwinned_fraction <= 1.0):
+            raise InvalidInput(f"detwinned_fraction = {detwinned_fraction!r}: must be in [0, 1]")
+        f_a_eq = expit(self._chi_a * (t[..., None] - self._tf))
+        if state == "detwinned":
+            self.f_m[...] = detwinned_fraction
+            self.f_a[...] = f_a_eq
+        elif state == "twinned":
+            self.f_m[...] = 0.0
+            self.f_a[...] = f_a_eq
+        elif state == "austenite":
+            self.f_m[...] = 0.0
+            self.f_a[...] = 1.0
+        elif state == "cooled":
+            if not cooling_step_k > 0:
+                raise InvalidInput(f"cooling_step_k = {cooling_step_k!r}: must be > 0")
+            self.f_m[...] = 0.0
+            self.f_a[...] = 1.0
+            t_hi = max(float(cooling_start_k), float(np.max(t)))
+            n = max(1, math.ceil((t_hi - float(np.min(t))) / cooling_step_k))
+            for k in range(1, n + 1):
+                self.update(s, t_hi + (t - t_hi) * (k / n))
+        else:
+            raise InvalidInput(
+                f"state = {state!r}; expected 'detwinned', 'austenite', 'twinned' or 'cooled'"
+            )
+        self.sigma_neuron_pa[...] = s[..., None]
+
+    @property
+    def state(self) -> ThreePhaseState:
+        """A copy of the present state."""
+        return ThreePhaseState(self.f_m.copy(), self.f_a.copy(), self.sigma_neuron_pa.copy())
+
+    def set_state(self, state: ThreePhaseState) -> None:
+        """Restore a state from :attr:`state` (same network shape)."""
+        for name in ("f_m", "f_a", "sigma_neuron_pa"):
+            value = np.asarray(getattr(state, name), dtype=float)
+            if value.shape != self.f_m.shape:
+                raise InvalidInput(
+                    f"set_state: {name} has shape {value.shape}; expected {self.f_m.shape}"
+                )
+            getattr(self, name)[...] = value
+
+    def copy(self) -> ThreePhaseHRNN:
+        """An independent network with the same neurons and a copy of the state."""
+        other = ThreePhaseHRNN(self.neurons, self.representation)
+        other.set_state(self.state)
+        return other
+
+    # -- dynamics ------------------------------------------------------------------------------
+
+    def update(self, stress_pa: Any, temperature_k: Any) -> None:
+        """One step of (3.12)/(3.13) with the thresholds (3.17)/(3.18) taken at f_A(k-1).
+
+        sigma_f = sigma_M+/- + a_f (T - T_f) f_A(k-1) and sigma_r = sigma_f - Delta sigma
+        ((3.17), (3.18) with (3.20)-(3.22)); f_M+(k) = [1 - f_M+(k-1)] S(chi_m (sigma - sigma_f))
+        + f_M+(k-1) S(chi_m (sigma - sigma_r)) (3.12); f_A(k) = S(chi_a (T - T_f)) (3.13 with
+        T_r = T_f).
+
+        Args:
+            stress_pa: The tendon stress driving f_M+ [Pa], scalar or per tendon: sigma(k) in the
+                series representation, sigma(k-1) in the parallel one (3.24). In the parallel
+                representation None means each neuron's own stress sigma_i(k-1) from the last
+                :meth:`stress` call.
+            temperature_k: T(k) [K], scalar or per tendon.
+        """
+        t = self._batch_values("temperature_k", temperature_k)[..., None]
+        if stress_pa is None:
+            if self.representation != "parallel":
+                raise InvalidInput(
+                    "stress_pa = None is only allowed in the parallel representation"
+                )
+            s: np.ndarray = self.sigma_neuron_pa
+        else:
+            s = self._batch_values("stress_pa", stress_pa)[..., None]
+        dt, zf, zr = self._b1, self._b2, self._b3
+        np.subtract(t, self._tf, out=dt)
+        # sigma_f = s0 + a_f (T - T_f) f_A(k-1)   (3.17)
+        np.multiply(dt, self._af, out=zf)
+        zf *= self.f_a
+        zf += self._s0
+        # z_f = chi_m (sigma - sigma_f); z_r = z_f + chi_m Delta sigma   (3.12, 3.18)
+        np.subtract(s, zf, out=zf)
+        zf *= self._chi_m
+        np.add(zf, self._chi_width, out=zr)
+        expit(zf, out=zf)
+        expit(zr, out=zr)
+        # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f), a convex combination
+        zr -= zf
+        zr *= self.f_m
+        np.add(zr, zf, out=self.f_m)
+        np.clip(self.f_m, 0.0, 1.0, out=self.f_m)
+        dt *= self._chi_a
+        expit(dt, out=self.f_a)
+
+    # -- outputs -------------------------------------------------------------------------------
+
+    def fractions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Phase fractions (x_M+, x_A, x_M+/-) per neuron, (3.14)-(3.16), fixed neurons excluded."""
+        x_m = self.f_m.copy()
+        x_a = (1.0 - self.f_m) * self.f_a
+        x_t = (1.0 - self.f_m) * (1.0 - self.f_a)
+        return x_m, x_a, x_t
+
+    def mean_fractions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """w^2-weighted tendon averages of (x_M+, x_A, x_M+/-), fixed neurons included."""
+        x_m, x_a, x_t = self.fractions()
+        total = np.sum(self._w2, axis=-1) + self._wd2 + self._wa2
+        total = np.where(total > 0, total, 1.0)
+        m = (np.sum(self._w2 * x_m, axis=-1) + self._wd2) / total
+        a = (np.sum(self._w2 * x_a, axis=-1) + self._wa2) / total
+        t = np.sum(self._w2 * x_t, axis=-1) / total
+        return m, a, t
+
+    def neuron_compliance(self) -> np.ndarray:
+        """1 / Eeff_i = x_M+/E_M + x_A/E_A + x_M+/-/E_M [1/Pa] per neuron (3.19), (3.25)."""
+        x_a = (1.0 - self.f_m) * self.f_a
+        return self._inv_em + self._dinv * x_a
+
+    def linearisation(self) -> tuple[np.ndarray, np.ndarray]:
+        """Series output as ``strain = C sigma + X`` per tendon at the present state.
+
+        C = sum w^2 / Eeff_i (+ w_M+^2/E_M + w_A^2/E_A of the fixed neurons) [1/Pa] and
+        X = eps_T (sum w^2 x_M+,i + w_M+^2), from (3.19) and (3.23).
+        """
+        c = np.sum(self._w2 * self.neuron_compliance(), axis=-1)
+        c = c + self._wd2 * self._inv_em + self._wa2 * (self._inv_em + self._dinv)
+        x = self._eps_t * (np.sum(self._w2 * self.f_m, axis=-1) + self._wd2)
+        return np.asarray(c), np.asarray(x)
+
+    def strain(self, stress_pa: Any) -> np.ndarray:
+        """Series output (3.19) + (3.23): tendon strain at stress ``stress_pa`` [Pa]."""
+        s = self._batch_values("stress_pa", stress_pa)
+        c, x = self.linearisation()
+        return np.asarray(c * s + x)
+
+    def stress(self, strain: Any, *, element_slack: bool = False) -> np.ndarray:
+        """Parallel output (3.25) + (3.26): tendon stress at strain ``strain`` [Pa].
+
+        sigma_i = Eeff_i (eps - eps_T x_M+,i), sigma = sum w^2 sigma_i (+ fixed neurons). The
+        neuron stresses are stored as sigma_i(k-1) for the next :meth:`update` with
+        ``stress_pa=None``.
+
+        Args:
+            strain: Tendon strain, scalar or per tendon.
+            element_slack: Clip each neuron's stress at 0 (a wire element carries no compression;
+                section 3.8.3 "element slack").
+        """
+        e = self._batch_values("strain", strain)
+        np.divide(
+            e[..., None] - self._eps_t * self.f_m,
+            self.neuron_compliance(),
+            out=self.sigma_neuron_pa,
+        )
+        s_d = (e - self._eps_t) / self._inv_em
+        s_a = e / (self._inv_em + self._dinv)
+        if element_slack:
+            np.maximum(self.sigma_neuron_pa, 0.0, out=self.sigma_neuron_pa)
+            s_d = np.maximum(s_d, 0.0)
+            s_a = np.maximum(s_a, 0.0)
+        out = np.sum(self._w2 * self.sigma_neuron_pa, axis=-1) + self._wd2 * s_d + self._wa2 * s_a
+        return np.asarray(out)
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------
+
+_RESERVED_META = ("schema", "schema_version", "units")
+
+
+def save_hrnn(path: str | Path, neurons: ThreePhaseNeurons, metadata: dict[str, Any]) -> None:
+    """Write a neuron set to ``path`` (.npz): the arrays plus a JSON metadata string.
+
+    The metadata stored is ``{"schema", "schema_version", "units"}`` plus the caller's keys
+    (provenance: data file, fit settings, date, ...), which must be JSON-serialisable and must not
+    use the reserved keys.
+    """
+    bad = [k for k in _RESERVED_META if k in metadata]
+    if bad:
+        raise InvalidInput(f"metadata: reserved key(s) {bad}; they are written by save_hrnn")
+    meta = {"schema": HRNN_SCHEMA, "schema_version": HRNN_SCHEMA_VERSION, "units": HRNN_UNITS}
+    meta.update(metadata)
+    try:
+        text = json.dumps(meta, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"metadata: not JSON-serialisable ({exc})") from None
+    arrays: dict[str, np.ndarray] = {n: np.asarray(getattr(neurons, n)) for n in _ARRAY_FIELDS}
+    arrays.update({n: np.asarray(getattr(neurons, n)) for n in _BATCH_FIELDS})
+    arrays.update({n: np.asarray(getattr(neurons, n)) for n in _SCALAR_FIELDS})
+    arrays["metadata_json"] = np.asarray(text)
+    with open(Path(path), "wb") as fh:
+        np.savez(fh, **arrays)  # type: ignore[arg-type]
+
+
+def load_hrnn(path: str | Path) -> tuple[ThreePhaseNeurons, dict[str, Any]]:
+    """Read a neuron set written by :func:`save_hrnn`.
+
+    Returns:
+        The neurons and the metadata dict (schema, schema_version, units and provenance keys).
+
+    Raises:
+        DataFileError: The file is missing, not an npz, truncated, lacks an array, has wrong
+            shapes or values, or another schema (version).
+    """
+    p = Path(path)
+    try:
+        npz = np.load(p, allow_pickle=False)
+    except FileNotFoundError:
+        raise DataFileError(f"{p}: HRNN file not found") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise DataFileError(f"{p}: not a readable .npz HRNN file ({exc})") from None
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise DataFileError(f"{p}: a single .npy array, not an .npz HRNN file")
+    try:
+        with npz:
+            names = set(npz.files)
+            required = ("metadata_json",) + _ARRAY_FIELDS + _BATCH_FIELDS + _SCALAR_FIELDS
+            missing = [n for n in required if n not in names]
+            if missing:
+                raise DataFileError(f"{p}: missing array(s) {missing} in HRNN file")
+            data = {n: npz[n] for n in required}
+    except DataFileError:
+        raise
+    except Exception as exc:  # truncated members: zlib.error, EOFError, BadZipFile, ValueError
+        raise DataFileError(
+            f"{p}: truncated or corrupt HRNN file ({type(exc).__name__}: {exc})"
+        ) from None
+    try:
+        meta = json.loads(str(data.pop("metadata_json")[()]))
+    except (ValueError, TypeError) as exc:
+        raise DataFileError(f"{p}: metadata_json is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise DataFileError(f"{p}: metadata_json must be a JSON object, got {type(meta).__name__}")
+    if meta.get("schema") != HRNN_SCHEMA:
+        raise DataFileError(f"{p}: schema {meta.get('schema')!r}; expected {HRNN_SCHEMA!r}")
+    if meta.get("schema_version") != HRNN_SCHEMA_VERSION:
+        raise DataFileError(
+            f"{p}: schema_version {meta.get('schema_version')!r}; this code reads version "
+            f"{HRNN_SCHEMA_VERSION}"
+        )
+    for n in _SCALAR_FIELDS:
+        if data[n].shape != ():
+            raise DataFileError(f"{p}: {n} has shape {data[n].shape}; expected a scalar")
+    try:
+        kw: dict[str, Any] = {n: data[n] for n in _ARRAY_FIELDS + _BATCH_FIELDS}
+        kw.update({n: float(data[n]) for n in _SCALAR_FIELDS})
+        neurons = ThreePhaseNeurons(**kw)
+    except (InvalidParameter, TypeError, ValueError) as exc:
+        raise DataFileError(f"{p}: invalid HRNN parameters: {exc}") from None
+    return neurons, meta
