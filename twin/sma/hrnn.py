@@ -9,9 +9,9 @@ Two networks live here:
 
 Both are vectorised over neurons (last axis) and over any leading tendon axis: neuron parameters of
 shape ``(n,)`` describe one network, ``(n_tendons, n)`` one network per tendon. Temperatures are
-kelvin, stresses pascal. Sigmoids are :func:`scipy.special.expit`, so no overflow warnings for any
-finite input, and every phase fraction stays in [0, 1] by construction (each update is a convex
-combination of two sigmoid values).
+kelvin, stresses pascal. Sigmoids are :func:`scipy.special.expit` or, in the hot loop, the
+equivalent (1 + tanh(z/2))/2, so no overflow warnings for any finite input, and every phase
+fraction stays in [0, 1] by construction (each update is a convex combination of two sigmoids).
 
 Simplifications of the thesis used throughout (equations.md 1.5): T_r = T_f (3.20), which makes the
 temperature state memoryless, f_A(k) = S(chi_a (T(k) - T_f)); b_f = sigma_M+/- - a_f T_f (3.21);
@@ -341,6 +341,9 @@ class ThreePhaseHRNN:
         self._chi_m = nz.chi_m_per_pa
         self._chi_a = nz.chi_a_per_k
         self._chi_width = nz.chi_m_per_pa * nz.width_pa
+        self._half_chi_m = 0.5 * nz.chi_m_per_pa
+        self._half_chi_a = 0.5 * nz.chi_a_per_k
+        self._half_chi_width = 0.5 * self._chi_width
         self._w2 = nz.weight**2
         self._wd2 = nz.fixed_detwinned_weight**2
         self._wa2 = nz.fixed_austenite_weight**2
@@ -475,19 +478,26 @@ class ThreePhaseHRNN:
         np.multiply(dt, self._af, out=zf)
         zf *= self.f_a
         zf += self._s0
-        # z_f = chi_m (sigma - sigma_f); z_r = z_f + chi_m Delta sigma   (3.12, 3.18)
+        # z_f/2 = chi_m (sigma - sigma_f) / 2; z_r/2 = z_f/2 + chi_m Delta sigma / 2   (3.12, 3.18)
         np.subtract(s, zf, out=zf)
-        zf *= self._chi_m
-        np.add(zf, self._chi_width, out=zr)
-        expit(zf, out=zf)
-        expit(zr, out=zr)
-        # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f), a convex combination
+        zf *= self._half_chi_m
+        np.add(zf, self._half_chi_width, out=zr)
+        # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
+        np.tanh(zf, out=zf)
+        np.tanh(zr, out=zr)
+        # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f) = (1 + t_f + f_M+(k-1) (t_r - t_f)) / 2
         zr -= zf
         zr *= self.f_m
-        np.add(zr, zf, out=self.f_m)
-        np.clip(self.f_m, 0.0, 1.0, out=self.f_m)
-        dt *= self._chi_a
-        expit(dt, out=self.f_a)
+        zr += zf
+        zr += 1.0
+        np.multiply(zr, 0.5, out=self.f_m)
+        np.minimum(self.f_m, 1.0, out=self.f_m)
+        np.maximum(self.f_m, 0.0, out=self.f_m)
+        # f_A(k) = S(chi_a (T - T_f))   (3.13 with T_r = T_f)
+        dt *= self._half_chi_a
+        np.tanh(dt, out=dt)
+        dt += 1.0
+        np.multiply(dt, 0.5, out=self.f_a)
 
     # -- outputs -------------------------------------------------------------------------------
 
