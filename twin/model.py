@@ -167,7 +167,10 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
         body = parent.add_body(name=f"link_{i:02d}", pos=pos)
         _set_tube_inertia(body, length, params, lay.mass_per_length_kg_m)
         if i > 0:
-            for axis_name, axis in (("xz", [0.0, 1.0, 0.0]), ("yz", [-1.0, 0.0, 0.0])):
+            # Alternate the order of the pair from link to link: a fixed order makes the chain
+            # favour one plane at large combined bends (phi off by 0.13 deg at theta = 42 deg).
+            pair = (("xz", [0.0, 1.0, 0.0]), ("yz", [-1.0, 0.0, 0.0]))
+            for axis_name, axis in pair if i % 2 else pair[::-1]:
                 j = body.add_joint(
                     name=f"bend_{axis_name}_{i:02d}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis
                 )

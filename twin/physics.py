@@ -21,22 +21,30 @@ _WARNING_NAMES = {
 }
 
 
-def check_state(model: mujoco.MjModel, data: mujoco.MjData) -> None:
-    """Raise :class:`PhysicsError` if MuJoCo warned or the state is not finite."""
+def check_state(
+    model: mujoco.MjModel, data: mujoco.MjData, since_s: float | None = None
+) -> None:
+    """Raise :class:`PhysicsError` if MuJoCo warned or the state is not finite.
+
+    MuJoCo resets the state (and its clock) after a bad-state warning, so the time of the trouble
+    is the time before the steps being checked: pass it as ``since_s``.
+    """
+    when = f"t = {data.time if since_s is None else since_s:.6f} s"
     for index, name in _WARNING_NAMES.items():
         if index < len(data.warning) and data.warning[index].number > 0:
             raise PhysicsError(
-                f"MuJoCo warning {name} at t = {data.time:.6f} s "
+                f"MuJoCo warning {name} in the step from {when} "
                 f"(count {data.warning[index].number}, info {data.warning[index].lastinfo})"
             )
     if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-        raise PhysicsError(f"non-finite state at t = {data.time:.6f} s")
+        raise PhysicsError(f"non-finite state after the step from {when}")
 
 
 def step(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
-    """``mj_step`` ``nstep`` times, then :func:`check_state`."""
+    """``mj_step`` ``nstep`` times, then :func:`check_state` naming the start time."""
+    start = float(data.time)
     mujoco.mj_step(model, data, nstep)
-    check_state(model, data)
+    check_state(model, data, since_s=start)
 
 
 def flush_subnormal_velocities(data: mujoco.MjData, floor: float = 1e-200) -> None:

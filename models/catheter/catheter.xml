@@ -44,8 +44,8 @@
           <site name="yz-_01b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
           <body name="link_02" pos="0 0 0.0066">
             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-            <joint name="bend_xz_02" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
             <joint name="bend_yz_02" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+            <joint name="bend_xz_02" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
             <geom name="tube_02" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
             <geom name="body_02" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
             <site name="xz+_02a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -72,8 +72,8 @@
               <site name="yz-_03b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
               <body name="link_04" pos="0 0 0.0066">
                 <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                <joint name="bend_xz_04" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                 <joint name="bend_yz_04" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                <joint name="bend_xz_04" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                 <geom name="tube_04" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                 <geom name="body_04" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                 <site name="xz+_04a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -100,8 +100,8 @@
                   <site name="yz-_05b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                   <body name="link_06" pos="0 0 0.0066">
                     <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                    <joint name="bend_xz_06" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                     <joint name="bend_yz_06" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                    <joint name="bend_xz_06" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                     <geom name="tube_06" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                     <geom name="body_06" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                     <site name="xz+_06a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -128,8 +128,8 @@
                       <site name="yz-_07b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                       <body name="link_08" pos="0 0 0.0066">
                         <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                        <joint name="bend_xz_08" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                         <joint name="bend_yz_08" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                        <joint name="bend_xz_08" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                         <geom name="tube_08" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                         <geom name="body_08" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                         <site name="xz+_08a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -156,8 +156,8 @@
                           <site name="yz-_09b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                           <body name="link_10" pos="0 0 0.0066">
                             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                            <joint name="bend_xz_10" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                             <joint name="bend_yz_10" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                            <joint name="bend_xz_10" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                             <geom name="tube_10" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                             <geom name="body_10" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                             <site name="xz+_10a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -184,8 +184,8 @@
                               <site name="yz-_11b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                               <body name="link_12" pos="0 0 0.0066">
                                 <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                                <joint name="bend_xz_12" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                 <joint name="bend_yz_12" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                                <joint name="bend_xz_12" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                 <geom name="tube_12" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                 <geom name="body_12" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                 <site name="xz+_12a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -212,8 +212,8 @@
                                   <site name="yz-_13b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                                   <body name="link_14" pos="0 0 0.0066">
                                     <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                                    <joint name="bend_xz_14" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                     <joint name="bend_yz_14" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                                    <joint name="bend_xz_14" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                     <geom name="tube_14" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                     <geom name="body_14" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                     <site name="xz+_14a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -240,8 +240,8 @@
                                       <site name="yz-_15b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                                       <body name="link_16" pos="0 0 0.0066">
                                         <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                                        <joint name="bend_xz_16" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                         <joint name="bend_yz_16" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                                        <joint name="bend_xz_16" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                         <geom name="tube_16" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                         <geom name="body_16" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                         <site name="xz+_16a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -268,8 +268,8 @@
                                           <site name="yz-_17b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                                           <body name="link_18" pos="0 0 0.0066">
                                             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
-                                            <joint name="bend_xz_18" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                             <joint name="bend_yz_18" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                                            <joint name="bend_xz_18" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                             <geom name="tube_18" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                             <geom name="body_18" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                             <site name="xz+_18a" size="0.0001" pos="0.0012 0 0.000125779" group="5"/>
@@ -296,8 +296,8 @@
                                               <site name="yz-_19b" size="0.0001" pos="0 -0.0012 0.00647422" group="5"/>
                                               <body name="link_20" pos="0 0 0.0066">
                                                 <inertial pos="0 0 0.00165" mass="1.221e-05" diaginertia="1.13485e-11 1.13485e-11 5.35848e-13"/>
-                                                <joint name="bend_xz_20" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                                 <joint name="bend_yz_20" stiffness="0.0301667" damping="0.000301667" axis="-1 0 0"/>
+                                                <joint name="bend_xz_20" stiffness="0.0301667" damping="0.000301667" axis="0 1 0"/>
                                                 <geom name="tube_20" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                                 <geom name="body_20" size="0.0015 5e-05" pos="0 0 5e-05" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
                                                 <geom name="tip_marker" size="0.0017" pos="0 0 0.0033" contype="0" conaffinity="0" group="1" mass="0" material="marker_black"/>

@@ -1,0 +1,183 @@
+"""The MJCF catheter: committed files, structure, and its statics against the analytic arc."""
+
+import math
+import warnings
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from twin import kinematics as K
+from twin.commands.model import structural_counts
+from twin.errors import ModelError, PhysicsError
+from twin.model import (
+    CATHETER_XML,
+    MODEL_DIR,
+    SCENE_XML,
+    catheter_xml,
+    chain_layout,
+    compile_scene,
+    scene_xml,
+)
+from twin.params import TwinParams, load_params
+from twin.physics import step
+from twin.statics import arc_check, settle, tension_for_angle
+
+PARAMS = load_params()
+L = PARAMS.tube.length_m
+A = PARAMS.tendon.offset_m
+
+
+def test_committed_xml_equals_builder_output():
+    assert CATHETER_XML.read_text() == catheter_xml(PARAMS), "run `catheter-twin model build`"
+    assert SCENE_XML.read_text() == scene_xml(PARAMS), "run `catheter-twin model build`"
+
+
+GOLDEN_COUNTS = {
+    "nbody": 23,
+    "njnt": 40,
+    "nq": 40,
+    "ntendon": 4,
+    "nu": 4,
+    "nsite": 171,
+    "ncam": 2,
+}
+
+
+def test_golden_structural_counts():
+    counts = structural_counts(compile_scene(path=SCENE_XML))
+    assert {k: counts[k] for k in GOLDEN_COUNTS} == GOLDEN_COUNTS
+
+
+def test_names_of_tendons_cameras_and_sites():
+    m = compile_scene(path=SCENE_XML)
+    assert [m.tendon(i).name for i in range(m.ntendon)] == ["xz+", "xz-", "yz+", "yz-"]
+    assert [m.actuator(i).name for i in range(m.nu)] == ["xz+", "xz-", "yz+", "yz-"]
+    assert {m.camera(i).name for i in range(m.ncam)} == {"cam_xz", "cam_yz"}
+    for name in ("base", "tip", "tip_marker"):
+        m.site(name)
+
+
+@pytest.mark.parametrize("path", sorted(MODEL_DIR.glob("scene*.xml")) + [CATHETER_XML])
+def test_every_scene_loads_and_steps_without_warnings(path: Path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = compile_scene(path=path)
+    d = mujoco.MjData(m)
+    step(m, d, 500)
+
+
+def test_scene_from_file_equals_scene_in_memory():
+    a = compile_scene(path=SCENE_XML)
+    b = compile_scene(PARAMS)
+    assert structural_counts(a) == structural_counts(b)
+    # MjSpec.to_xml writes 6 significant digits
+    np.testing.assert_allclose(a.jnt_stiffness, b.jnt_stiffness, rtol=1e-5)
+    np.testing.assert_allclose(a.body_mass, b.body_mass, rtol=1e-5)
+
+
+def test_hinge_stiffness_is_ei_over_segment_and_damping_proportional():
+    lay = chain_layout(PARAMS)
+    m = compile_scene(PARAMS)
+    ei = PARAMS.tube.bending_stiffness_nm2
+    np.testing.assert_allclose(m.jnt_stiffness, ei / (L / PARAMS.sim.n_segments))
+    np.testing.assert_allclose(m.dof_damping, PARAMS.sim.damping_time_constant_s * ei / lay.segment_m)
+    assert sum(lay.link_lengths_m) == pytest.approx(L)
+    assert lay.link_lengths_m[0] == pytest.approx(lay.segment_m / 2)
+
+
+def test_total_mass_is_the_assembly_mass():
+    m = compile_scene(PARAMS)
+    mu = chain_layout(PARAMS).mass_per_length_kg_m
+    assert m.body_mass.sum() == pytest.approx(mu * L, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def arc_results():
+    return arc_check(PARAMS, angles_deg=(15.0, 45.0, 90.0))
+
+
+def test_tendon_tension_settles_to_the_analytic_arc(arc_results):
+    for r in arc_results:
+        bound = 0.1 if r.theta_target_deg <= 45 else 0.3
+        assert r.tip_error_percent_l < bound, r
+
+
+def test_bending_direction_follows_thesis_convention(arc_results):
+    by = {(r.tendon, r.theta_target_deg): r for r in arc_results}
+    assert by[("xz+", 45.0)].tip_m[0] > 0.03  # xz+ bends towards +x: theta_xz > 0
+    assert by[("xz-", 45.0)].tip_m[0] < -0.03
+    assert by[("yz+", 45.0)].tip_m[1] > 0.03
+    assert by[("yz-", 45.0)].tip_m[1] < -0.03
+
+
+def test_pulled_tendon_shortens_by_a_theta_and_antagonist_lengthens(arc_results):
+    index = {"xz+": 0, "xz-": 1, "yz+": 2, "yz-": 3}
+    antagonist = {"xz+": "xz-", "xz-": "xz+", "yz+": "yz-", "yz-": "yz+"}
+    for r in arc_results:
+        theta = math.radians(r.theta_deg)
+        dl = np.asarray(r.tendon_length_change_m)
+        i, j = index[r.tendon], index[antagonist[r.tendon]]
+        assert dl[i] == pytest.approx(-A * theta, rel=5e-3)
+        assert dl[j] == pytest.approx(A * theta, rel=5e-3)
+        others = [k for k in range(4) if k not in (i, j)]
+        assert np.all(np.abs(dl[others]) < 0.01 * A * theta)
+
+
+def test_two_equal_tensions_bend_to_phi_45():
+    p = PARAMS.replace(sim={"gravity_m_s2": (0.0, 0.0, 0.0)})
+    m = compile_scene(p)
+    d = mujoco.MjData(m)
+    tension = tension_for_angle(p, math.radians(30))
+    settle(m, d, np.array([tension, 0.0, tension, 0.0]))
+    theta, phi = K.tip_to_bend(d.site("tip").xpos, L)
+    assert math.degrees(phi) == pytest.approx(45.0, abs=0.01)
+    assert math.degrees(theta) == pytest.approx(30 * math.sqrt(2), rel=3e-3)
+
+
+def test_gravity_sag_of_horizontal_tube_matches_beam_formula():
+    g = 9.81
+    p = PARAMS.replace(sim={"gravity_m_s2": (-g, 0.0, 0.0)})
+    m = compile_scene(p)
+    d = mujoco.MjData(m)
+    settle(m, d, np.zeros(4), tol_rad_s=1e-10)
+    q = chain_layout(p).mass_per_length_kg_m * g
+    expected = q * L**4 / (8 * p.tube.bending_stiffness_nm2)
+    sag = -d.site("tip").xpos[0]
+    assert sag == pytest.approx(expected, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    "tensions", [[5, 0, 0, 0], [0, 5, 0, 0], [0, 0, 5, 0], [0, 0, 0, 5], [5, 0, 5, 0], [5, 5, 0, 0]]
+)
+def test_largest_sma_tension_is_stable_for_10_s(tensions):
+    m = compile_scene(PARAMS)
+    d = mujoco.MjData(m)
+    d.ctrl[:] = tensions
+    step(m, d, int(round(10.0 / m.opt.timestep)))
+    assert np.all(np.isfinite(d.qpos))
+
+
+def test_mujoco_warning_while_stepping_raises_physics_error_with_time():
+    m = compile_scene(PARAMS)
+    d = mujoco.MjData(m)
+    step(m, d, 10)
+    d.qvel[0] = np.inf
+    with pytest.raises(PhysicsError, match=r"BADQVEL in the step from t = 0\.010000 s"):
+        step(m, d, 1)
+
+
+def test_site_gap_too_large_for_segment_is_a_model_error():
+    p = TwinParams().replace(
+        sim={"n_segments": 200}, tendon={"site_gap_factor": 10.0, "offset_m": 0.01}
+    )
+    with pytest.raises(ModelError, match="site gap"):
+        chain_layout(p)
+
+
+def test_malformed_scene_file_is_a_model_error(tmp_path):
+    bad = tmp_path / "scene.xml"
+    bad.write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(ModelError, match="cannot compile"):
+        compile_scene(path=bad)
