@@ -1,0 +1,109 @@
+"""Controller names -> factories: what ``catheter-twin run --controller NAME`` can build.
+
+Built in:
+    ``off``: zero duty (open-loop relaxation).
+    ``pid-thesis``: the thesis' simulated PID, (4.8) with Kp 0.1143, Ki 0.02, Kd 0.05 per degree.
+    ``pi``, ``pid``: twin-tuned gains (``controllers.pid.TWIN_TUNED_GAINS``, found with
+        ``controllers.pid.tune``).
+
+Other modules add theirs with :func:`register` (e.g. the HRNN feed-forward controller), so the
+registry never imports a controller it is not asked for.
+
+Example:
+    >>> ctrl = make_controller("pi", derivative_filter_s=0.05)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from controllers.controller import Controller, ZeroController
+from controllers.pid import THESIS_GAINS, TWIN_TUNED_GAINS, PidController, PidGains
+from twin.errors import InvalidParameter, UnknownName
+
+__all__ = ["ControllerEntry", "register", "make_controller", "controller_names", "describe"]
+
+ControllerFactory = Callable[..., Controller]
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One registered controller: its factory (keyword options only) and a one-line description."""
+
+    name: str
+    factory: ControllerFactory
+    description: str
+
+
+_REGISTRY: dict[str, ControllerEntry] = {}
+
+
+def register(
+    name: str, factory: ControllerFactory, description: str, replace: bool = False
+) -> None:
+    """Add a controller factory under ``name``.
+
+    Raises:
+        InvalidParameter: ``name`` is taken and ``replace`` is False, or ``name`` is empty.
+    """
+    if not name or name != name.strip():
+        raise InvalidParameter(f"controller name {name!r}: must be a non-empty word")
+    if name in _REGISTRY and not replace:
+        raise InvalidParameter(f"controller {name!r} is already registered; pass replace=True")
+    _REGISTRY[name] = ControllerEntry(name, factory, description)
+
+
+def controller_names() -> tuple[str, ...]:
+    """Registered names, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def describe() -> dict[str, str]:
+    """name -> description, for ``--help`` texts and summary.json."""
+    return {n: _REGISTRY[n].description for n in controller_names()}
+
+
+def make_controller(name: str, **options: object) -> Controller:
+    """A fresh, reset controller.
+
+    Args:
+        name: a registered name (see :func:`controller_names`).
+        **options: passed to the factory (for the PID family: ``gains``, ``ts_s``,
+            ``derivative_filter_s``, ``anti_windup``, ``tracking_time_s``, ``feedforward``,
+            ``initial_duty``).
+
+    Raises:
+        UnknownName: ``name`` is not registered; the message lists the registered ones.
+    """
+    try:
+        entry = _REGISTRY[name]
+    except KeyError:
+        raise UnknownName(
+            f"unknown controller {name!r}; expected one of {', '.join(controller_names())}"
+        ) from None
+    ctrl = entry.factory(**options)
+    ctrl.reset()
+    return ctrl
+
+
+def _pid_factory(name: str, default_gains: Callable[[], PidGains]) -> ControllerFactory:
+    """Factory reading its default gains at build time (so an update of the presets applies)."""
+
+    def factory(**options: object) -> Controller:
+        gains = options.pop("gains", None) or default_gains()
+        return PidController(gains, name=name, **options)  # type: ignore[arg-type]
+
+    return factory
+
+
+register("off", lambda: ZeroController(), "zero duty on every tendon")
+register(
+    "pid-thesis",
+    _pid_factory("pid-thesis", lambda: THESIS_GAINS),
+    "thesis (4.8) PID: Kp 0.1143, Ki 0.02, Kd 0.05 per degree, Ts 0.02 s",
+)
+register("pi", _pid_factory("pi", lambda: TWIN_TUNED_GAINS["pi"]), "decoupled PI, twin-tuned gains")
+register(
+    "pid", _pid_factory("pid", lambda: TWIN_TUNED_GAINS["pid"]), "decoupled PID, twin-tuned gains"
+)
