@@ -36,6 +36,7 @@ __all__ = [
     "CameraParams",
     "RigParams",
     "SimParams",
+    "LoopParams",
     "TwinParams",
     "DEFAULT_PARAMS_FILE",
     "load_params",
@@ -279,6 +280,9 @@ class TendonParams(_Section):
     theta_max_deg: float = _p(
         120.0, "deg", 1.0, 270.0, "design spec: 90 deg bending, with margin", lo_open=False
     )
+    pretension_pa: float = _p(
+        10e6, "Pa", 0.0, 200e6, "assumption: wires installed taut (thesis gives only eps_p)"
+    )
 
     @property
     def area_m2(self) -> float:
@@ -450,6 +454,28 @@ class SimParams(_Section):
 
 
 @dataclass(frozen=True)
+class LoopParams(_Section):
+    """The SMA plugin loop: rates and the seeded manufacturing scatter of the four tendons."""
+
+    section_name = "loop"
+    control_period_s: float = _p(0.02, "s", 0.0, 1.0, "thesis section 4.5: Ts = 0.02 s", lo_open=True)
+    hrnn_update_steps: int = _p(
+        5, "1", 1, 100, "docs/decisions.md: results unchanged up to this many physics steps"
+    )
+    max_temperature_step_k: float = _p(
+        0.05, "K", 0.0, 1.0, "equations.md 2: chatter above ~0.1 K per neuron update", lo_open=True
+    )
+    coupling: str = field(default="spring", metadata={"choices": ("spring", "motor"), "unit": ""})
+    scatter: bool = _p(True, "", None, None, "architecture.md: tendons not identical by default")
+    scatter_temperature_std_k: float = _p(
+        2.0, "K", 0.0, 20.0, "assumption: batch-to-batch Af scatter of a few kelvin"
+    )
+    scatter_prestrain_std: float = _p(
+        0.0005, "1", 0.0, 0.01, "assumption: installation scatter of eps_p"
+    )
+
+
+@dataclass(frozen=True)
 class TwinParams(_Section):
     """All parameters of the twin, one section per concept."""
 
@@ -461,6 +487,7 @@ class TwinParams(_Section):
     thermal: ThermalParams = field(default_factory=ThermalParams)
     rig: RigParams = field(default_factory=RigParams)
     sim: SimParams = field(default_factory=SimParams)
+    loop: LoopParams = field(default_factory=LoopParams)
 
     @property
     def tube_tendon_stiffness_pa(self) -> float:

@@ -1,0 +1,304 @@
+"""The Twin: SMA tendons driving the MuJoCo catheter (the "Python plugin loop", architecture.md).
+
+Each HRNN update (every ``loop.hrnn_update_steps`` physics steps):
+
+1. the thermal state advances over the elapsed time from the PWM duty or the current (exact ZOH of
+   (2.22), ``twin/thermal.py``);
+2. each tendon's strain is read from MuJoCo's tendon length: eps = eps_p + (l - l_straight) / L
+   (thesis 2.9/2.40: the pre-strain eps_p holds in the straight pose);
+3. the stress follows from the series HRNN's linearisation eps = C sigma + X (3.19, 3.23) at that
+   strain, sigma = max(0, (eps - X) / C), and the HRNN advances with (sigma, T), in temperature
+   sub-steps of at most ``loop.max_temperature_step_k`` (equations.md 2: larger steps chatter);
+4. the force enters MuJoCo as the tendon's own spring from the new linearisation (the 3.42 idea):
+   stiffness k = A / (C L) and a deadband spring length [0, l_straight - L (eps_p - X)], so
+   the tension is k (l - l_rest) when the wire is taut and zero when slack. MuJoCo re-evaluates the
+   spring every physics step and integrates it implicitly (``discrete``), which is why the HRNN may
+   run less often than the physics (mujoco-modeling.md section 6; docs/decisions.md).
+
+``coupling = "motor"`` instead writes the HRNN tension sigma A to the tendon motors (the simplest
+coupling, kept to measure against; it needs an HRNN update every physics step).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from twin import kinematics
+from twin.errors import InvalidInput
+from twin.model import compile_scene
+from twin.params import TENDON_NAMES, TwinParams
+from twin.physics import check_state, flush_subnormal_velocities
+from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.thermal import TwoLagThermal
+
+__all__ = ["Twin", "TwinState", "install_prestrain", "scattered_neurons", "MAX_CURRENT_A"]
+
+MAX_CURRENT_A = 0.4
+"""Largest constant current accepted [A] (the thesis drives 0.20-0.32 A)."""
+
+
+def scattered_neurons(
+    neurons: ThreePhaseNeurons, params: TwinParams, rng: np.random.Generator
+) -> tuple[ThreePhaseNeurons, np.ndarray]:
+    """Four per-tendon networks with a seeded manufacturing scatter, and the four pre-strains.
+
+    The scatter shifts each tendon's transformation temperatures T_f by one normal draw (std
+    ``loop.scatter_temperature_std_k``) and its installed pre-strain (std
+    ``loop.scatter_prestrain_std``); off (identical tendons) when ``loop.scatter`` is false.
+    """
+    base = neurons if neurons.temperature_f_k.ndim == 2 else neurons.stacked(len(TENDON_NAMES))
+    prestrain = np.full(len(TENDON_NAMES), params.tendon.prestrain)
+    if not params.loop.scatter:
+        return base, prestrain
+    shift_k = rng.normal(0.0, params.loop.scatter_temperature_std_k, len(TENDON_NAMES))
+    prestrain = prestrain + rng.normal(0.0, params.loop.scatter_prestrain_std, len(TENDON_NAMES))
+    return base.replace(temperature_f_k=base.temperature_f_k + shift_k[:, None]), prestrain
+
+
+def install_prestrain(
+    hrnn: ThreePhaseHRNN,
+    prestrain: np.ndarray,
+    temperature_k: np.ndarray,
+    pretension_pa: float,
+    *,
+    stress_step_pa: float = 0.02e6,
+    max_stress_pa: float = 400e6,
+) -> None:
+    """Install the wires as on the rig: load each from twinned martensite until, released to
+    ``prestrain``, it holds ``pretension_pa``; the HRNN ends in that detwinned state.
+
+    The load rises in small stress steps (detwinning is irreversible at room temperature, so an
+    overshoot cannot be taken back) until the wire's zero-stress strain X reaches
+    ``prestrain - pretension C``; the release to ``prestrain`` is elastic.
+    """
+    hrnn.reset(temperature_k, 0.0, state="twinned")
+    target = np.asarray(prestrain, dtype=float)
+    sigma = np.zeros_like(target)
+    for _ in range(int(max_stress_pa / stress_step_pa)):
+        c, x = hrnn.linearisation()
+        done = x >= target - pretension_pa * c
+        if np.all(done):
+            return
+        sigma = sigma + stress_step_pa
+        # an installed wire rests unloaded while the others finish: repeated updates at its
+        # loading stress would keep detwinning it (the sigmoids never quite saturate)
+        hrnn.update(np.where(done, 0.0, sigma), temperature_k)
+    raise InvalidInput(
+        f"cannot install pre-strain {target} below {max_stress_pa / 1e6:.0f} MPa: the "
+        f"material's transformation strain ({hrnn.neurons.transformation_strain}) is too small"
+    )
+
+
+@dataclass(frozen=True)
+class TwinState:
+    """Everything a log row needs, in SI units, tendon order xz+, xz-, yz+, yz-."""
+
+    t_s: float
+    duty: np.ndarray
+    current_a: np.ndarray
+    temperature_k: np.ndarray
+    stress_pa: np.ndarray
+    strain: np.ndarray
+    tendon_length_m: np.ndarray
+    fraction_detwinned: np.ndarray
+    fraction_austenite: np.ndarray
+    tip_m: np.ndarray
+    tip_rotation: np.ndarray
+    theta_rad: float
+    phi_rad: float
+
+
+class Twin:
+    """The simulated catheter: thermal -> HRNN -> MuJoCo, advanced by control periods.
+
+    Args:
+        params: All parameters (``twin.load_params()``).
+        neurons: The tendon material (one network, or one per tendon); the calibrated Flexinol
+            material when None.
+        seed: Seed of the manufacturing scatter (see :func:`scattered_neurons`).
+    """
+
+    def __init__(
+        self, params: TwinParams, neurons: ThreePhaseNeurons | None = None, seed: int = 0
+    ) -> None:
+        if neurons is None:
+            from twin.sma.material import load_material
+
+            neurons = load_material()
+        self.params = params
+        self.base_neurons = neurons
+        self.model = compile_scene(params)
+        self.data = mujoco.MjData(self.model)
+        self.thermal = TwoLagThermal(params.thermal, len(TENDON_NAMES))
+        self._tip_site = self.model.site("tip").id
+        self._length_m = params.tube.length_m
+        self._area_m2 = params.tendon.area_m2
+        self._substeps = max(1, round(params.loop.control_period_s / params.sim.timestep_s))
+        self._hrnn_every = (
+            1 if params.loop.coupling == "motor" else min(params.loop.hrnn_update_steps, self._substeps)
+        )
+        mujoco.mj_forward(self.model, self.data)
+        self._straight_length_m = self.data.ten_length.copy()
+        self.reset(seed)
+
+    # -- set-up ------------------------------------------------------------------------------
+
+    def reset(self, seed: int = 0) -> None:
+        """Straight tube at ambient temperature, wires freshly installed; scatter from ``seed``."""
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        neurons, self.prestrain = scattered_neurons(self.base_neurons, self.params, rng)
+        self.hrnn = ThreePhaseHRNN(neurons, "series")
+        self.thermal.reset()
+        mujoco.mj_resetData(self.model, self.data)
+        ambient = np.full(len(TENDON_NAMES), self.params.thermal.ambient_temperature_k)
+        install_prestrain(self.hrnn, self.prestrain, ambient, self.params.tendon.pretension_pa)
+        self._temperature_hrnn_k = ambient.copy()
+        self.duty = np.zeros(4)
+        self.current_a = np.zeros(4)
+        self._current_squared = np.zeros(4)
+        self.stress_pa = np.zeros(4)
+        self._apply_coupling()
+        mujoco.mj_forward(self.model, self.data)
+        self._update_hrnn(0.0)
+        self._settle_straight()
+
+    def _settle_straight(self, seconds: float = 1.0) -> None:
+        """Let the pre-tensioned, scattered tendons find their equilibrium before t = 0."""
+        n = round(seconds / self.params.sim.timestep_s)
+        for _ in range(0, n, self._hrnn_every):
+            mujoco.mj_step(self.model, self.data, self._hrnn_every)
+            self._update_hrnn(0.0)
+        check_state(self.model, self.data)
+        self.data.time = 0.0
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def strain(self) -> np.ndarray:
+        """Tendon strains from MuJoCo's tendon lengths: eps = eps_p + (l - l_straight) / L."""
+        return self.prestrain + (self.data.ten_length - self._straight_length_m) / self._length_m
+
+    def _update_hrnn(self, dt_s: float) -> None:
+        if dt_s > 0.0:
+            self.thermal.step(self._current_squared, dt_s)
+        temperature = self.thermal.temperature_k
+        strain = self.strain()
+        c, x = self.hrnn.linearisation()
+        sigma = np.maximum((strain - x) / c, 0.0)
+        previous = self._temperature_hrnn_k
+        n_sub = max(
+            1,
+            math.ceil(
+                float(np.max(np.abs(temperature - previous)))
+                / self.params.loop.max_temperature_step_k
+            ),
+        )
+        for k in range(1, n_sub + 1):
+            self.hrnn.update(sigma, previous + (temperature - previous) * (k / n_sub))
+        self._temperature_hrnn_k = temperature.copy()
+        self.stress_pa = sigma
+        self._apply_coupling()
+
+    def _apply_coupling(self) -> None:
+        c, x = self.hrnn.linearisation()
+        if self.params.loop.coupling == "spring":
+            self.model.tendon_stiffness[:] = self._area_m2 / (c * self._length_m)
+            self.model.tendon_lengthspring[:, 0] = 0.0
+            self.model.tendon_lengthspring[:, 1] = self._straight_length_m - self._length_m * (
+                self.prestrain - x
+            )
+        else:
+            sigma = np.maximum((self.strain() - x) / c, 0.0)
+            self.data.ctrl[:] = sigma * self._area_m2
+
+    def _check_duty(self, duty: np.ndarray) -> np.ndarray:
+        d = np.asarray(duty, dtype=float)
+        if d.shape != (4,):
+            raise InvalidInput(f"duty: shape {d.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
+        for name, v in zip(TENDON_NAMES, d, strict=True):
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise InvalidInput(f"duty of tendon {name} = {v!r}: must be in [0, 1]")
+        return d
+
+    def _check_current(self, current: np.ndarray) -> np.ndarray:
+        c = np.asarray(current, dtype=float)
+        if c.shape != (4,):
+            raise InvalidInput(f"current: shape {c.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
+        for name, v in zip(TENDON_NAMES, c, strict=True):
+            if not (math.isfinite(v) and 0.0 <= v <= MAX_CURRENT_A):
+                raise InvalidInput(
+                    f"current of tendon {name} = {v!r} A: must be in [0, {MAX_CURRENT_A}] A"
+                )
+        return c
+
+    def step(
+        self, duty: np.ndarray | None = None, *, current_a: np.ndarray | None = None
+    ) -> None:
+        """Advance one control period with a PWM duty [0, 1] or constant currents [A] per tendon.
+
+        PWM gives a mean i^2 = u i_max^2 (thesis 4.5/4.6); the thermal model sees the mean, as the
+        PWM period is far below its 3 s fast mode.
+        """
+        if (duty is None) == (current_a is None):
+            raise InvalidInput("give exactly one of duty and current_a")
+        i_max = self.params.thermal.max_current_a
+        if duty is not None:
+            self.duty = self._check_duty(duty)
+            self._current_squared = self.duty * i_max**2
+            self.current_a = np.sqrt(self._current_squared)
+        else:
+            self.current_a = self._check_current(current_a)  # type: ignore[arg-type]
+            self._current_squared = self.current_a**2
+            self.duty = np.minimum(self._current_squared / i_max**2, 1.0)
+        h = self.params.sim.timestep_s
+        start = float(self.data.time)
+        done = 0
+        while done < self._substeps:
+            n = min(self._hrnn_every, self._substeps - done)
+            mujoco.mj_step(self.model, self.data, n)
+            done += n
+            self._update_hrnn(n * h)
+        check_state(self.model, self.data, since_s=start)
+        flush_subnormal_velocities(self.data)
+
+    # -- state -------------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def control_period_s(self) -> float:
+        return self._substeps * self.params.sim.timestep_s
+
+    def tip(self) -> np.ndarray:
+        """True tip (site ``tip`` = ``tip_marker``) in the base frame [m]."""
+        return self.data.site_xpos[self._tip_site].copy()
+
+    def bend(self) -> tuple[float, float]:
+        """True (theta, phi) [rad] from the tip by the constant-curvature inverse."""
+        theta, phi = kinematics.tip_to_bend(self.tip(), self._length_m)
+        return float(theta), float(phi)
+
+    def state(self) -> TwinState:
+        theta, phi = self.bend()
+        x_m, x_a, _ = self.hrnn.mean_fractions()
+        return TwinState(
+            t_s=self.time_s,
+            duty=self.duty.copy(),
+            current_a=self.current_a.copy(),
+            temperature_k=self.thermal.temperature_k.copy(),
+            stress_pa=self.stress_pa.copy(),
+            strain=self.strain(),
+            tendon_length_m=self.data.ten_length.copy(),
+            fraction_detwinned=np.asarray(x_m).copy(),
+            fraction_austenite=np.asarray(x_a).copy(),
+            tip_m=self.tip(),
+            tip_rotation=self.data.site_xmat[self._tip_site].reshape(3, 3).copy(),
+            theta_rad=theta,
+            phi_rad=phi,
+        )
