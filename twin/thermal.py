@@ -77,7 +77,9 @@ def _as_vector(value: ArrayLike, n: int, what: str, unit: str) -> FloatArray:
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
         i = int(bad[0])
-        raise InvalidInput(f"{what} of {_tendon_label(i, n)} = {arr[i]!r} {unit}: must be finite")
+        raise InvalidInput(
+            f"{what} of {_tendon_label(i, n)} = {float(arr[i])!r} {unit}: must be finite"
+        )
     return arr
 
 
@@ -86,7 +88,7 @@ def _check_range(arr: FloatArray, lo: float, hi: float, what: str, unit: str) ->
     if bad.size:
         i = int(bad[0])
         raise InvalidInput(
-            f"{what} of {_tendon_label(i, arr.size)} = {arr[i]!r} {unit}: allowed range "
+            f"{what} of {_tendon_label(i, arr.size)} = {float(arr[i])!r} {unit}: allowed range "
             f"[{lo:g}, {hi:g}]"
         )
 
