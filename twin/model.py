@@ -58,6 +58,13 @@ TENDON_DIRECTIONS: dict[str, tuple[float, float]] = {
     "yz-": (0.0, -1.0),
 }
 
+# Identity marks on the backdrops: (right, up) as fractions of the half image width / height.
+ID_MARK_IMAGE_POSITIONS: dict[str, tuple[float, float]] = {
+    "cam_xz": (0.8, 0.8),
+    "cam_yz": (-0.8, 0.8),
+}
+ID_MARK_SIZE_M = 0.006
+
 WHITE = (1.0, 1.0, 1.0, 1.0)
 BLACK = (0.02, 0.02, 0.02, 1.0)
 
@@ -295,6 +302,23 @@ def _add_rig(spec: mujoco.MjSpec, params: TwinParams) -> None:
             contype=0,
             conaffinity=0,
             material="backdrop_white",
+        )
+        # a black identity mark on the backdrop, at a different image corner per camera, so the
+        # tracker can tell a swapped image pair (twin/vision/tracker.py); outside the other view
+        a, b = ID_MARK_IMAGE_POSITIONS[cam.name]
+        depth = float(np.linalg.norm(np.asarray(cam.target_m) - cam.position_m)) + d
+        half_v = math.tan(math.radians(cam.fovy_deg) / 2.0) * depth
+        half_u = half_v * cam.width_px / cam.height_px
+        mark = centre + rot[:, 0] * (a * half_u) + rot[:, 1] * (b * half_v) - forward * 0.0015
+        world.add_geom(
+            name=f"id_mark_{cam.name}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=list(mark),
+            quat=list(quat),
+            size=[ID_MARK_SIZE_M / 2.0, ID_MARK_SIZE_M / 2.0, 0.0005],
+            contype=0,
+            conaffinity=0,
+            material="clamp_black",
         )
         light = world.add_light(name=f"light_{cam.name}", pos=list(cam.position_m))
         light.dir = list(forward)

@@ -382,20 +382,27 @@ class CameraParams(_Section):
     section_name = "camera"
     name: str = field(default="cam_xz", metadata={"choices": CAMERA_NAMES, "unit": ""})
     position_m: tuple[float, float, float] = _p(
-        (0.0, -0.32, 0.066), "m", -10.0, 10.0, "rig layout: frames theta <= 90 deg everywhere"
+        (0.0, -0.2771, 0.230),
+        "m",
+        -10.0,
+        10.0,
+        "rig layout: 0.32 m from the target, 30 deg above it, so the white body never hides the "
+        "tip ball; frames theta <= 90 deg everywhere",
     )
     target_m: tuple[float, float, float] = _p(
-        (0.0, 0.0, 0.060), "m", -10.0, 10.0, "workspace centre (base frame)"
+        (0.0, 0.0, 0.070), "m", -10.0, 10.0, "workspace centre (base frame)"
     )
-    fovy_deg: float = _p(32.0, "deg", 1.0, 170.0, "webcam-like vertical field of view")
+    fovy_deg: float = _p(
+        26.0, "deg", 1.0, 170.0, "webcam-like vertical field of view; frames the workspace"
+    )
     width_px: int = _p(640, "px", 16, 8192, "thesis webcams: 640x480")
     height_px: int = _p(480, "px", 16, 8192, "thesis webcams: 640x480")
 
 
 def _default_cameras() -> tuple[CameraParams, ...]:
     return (
-        CameraParams(name="cam_xz", position_m=(0.0, -0.32, 0.066)),
-        CameraParams(name="cam_yz", position_m=(0.32, 0.0, 0.066)),
+        CameraParams(name="cam_xz", position_m=(0.0, -0.2771, 0.230)),
+        CameraParams(name="cam_yz", position_m=(0.2771, 0.0, 0.230)),
     )
 
 
