@@ -9,8 +9,13 @@ from pathlib import Path
 
 from twin.arcplot import run_arc
 from twin.params import load_params
+from twin.record import check_writable
+from twin.runner import run_open_loop
+from twin.scenarios import OPEN_LOOP_SCENARIOS, get_scenario
 
 __all__ = ["register"]
+
+SCENARIOS = ("arc", *OPEN_LOOP_SCENARIOS)
 
 
 def _default_out(name: str) -> Path:
@@ -21,6 +26,7 @@ def _run(args: argparse.Namespace) -> int:
     params = load_params(args.params)
     out = Path(args.out) if args.out else _default_out(args.scenario)
     if args.scenario == "arc":
+        check_writable(out)
         summary = run_arc(params, out)
         if args.json:
             print(json.dumps(summary))
@@ -32,13 +38,47 @@ def _run(args: argparse.Namespace) -> int:
                 )
             print(f"arc: max tip error {summary['max_tip_error_percent_l']:.3f} % of L -> {out}")
         return 0
-    raise AssertionError("unreachable: argparse restricts the choices")  # pragma: no cover
+    scenario = get_scenario(
+        args.scenario,
+        current_a=args.current,
+        duration_s=args.duration,
+        input_path=Path(args.input) if args.input else None,
+    )
+    if args.no_scatter:
+        params = params.replace(loop={"scatter": False})
+    summary = run_open_loop(scenario, params, out, seed=args.seed)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        line = (
+            f"{scenario.name}: {summary['duration_s']:.1f} s simulated at "
+            f"{summary['real_time_factor']:.1f}x real time"
+        )
+        if "peak_bend_deg" in summary:
+            line += (
+                f"; peak bend {summary['peak_bend_deg']:.1f} deg, residual "
+                f"{summary['residual_bend_deg']:.1f} deg, peak T {summary['peak_temperature_k']:.1f}"
+                " K"
+            )
+        print(f"{line} -> {out}")
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a scenario and write its run folder")
-    p.add_argument("scenario", choices=["arc"], help="arc: statics check against the circular arc")
+    p.add_argument(
+        "scenario",
+        choices=SCENARIOS,
+        help="arc: statics check; pulse-slow / pulse-fast: the thesis' current pulses on xz+; "
+        "open-loop: a duty table (--input)",
+    )
     p.add_argument("--out", default=None, help="run folder (default: runs/<scenario>-<time>)")
     p.add_argument("--params", default=None, help="parameter TOML (default: the model's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the tendon scatter")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    p.add_argument("--current", type=float, default=None, help="pulse current [A]")
+    p.add_argument("--input", default=None, help="open-loop duty CSV: t_s, xz+, xz-, yz+, yz-")
+    p.add_argument("--no-scatter", action="store_true", help="four identical tendons")
+    p.add_argument("--no-render", action="store_true", help="no cameras (open-loop never renders)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_run)
