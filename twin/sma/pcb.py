@@ -1,0 +1,509 @@
+"""Quasi-static antagonistic tendon pair on the tube (thesis 3.49-3.71, equations.md 1.6).
+
+Two SMA tendons at offsets +a and -a bend the tube in one plane (the "PCB" of section 2.8). The tube
+is a linear spring between them (2.43)-(2.45):
+
+    sigma+ - sigma- = K (eps_p - eps+),    eps_p - eps+ = eps- - eps_p,    K = E I / (a^2 A)  (2.42)
+
+so with delta = eps_p - eps+ the angle is theta = L delta / a = L (sigma+ - sigma-) / (K a).
+
+Each tendon is a :class:`~twin.sma.hrnn.ThreePhaseHRNN`:
+
+* series (stress-based, preferred, 3.62-3.71): at its present state the tendon is the linear law
+  eps = C sigma + X (:meth:`ThreePhaseHRNN.linearisation`); the 2x2 system is solved for
+  sigma+(k), sigma-(k).
+* parallel (strain-based, 3.49-3.61): the tendon stress is sum_i w_i^2 Eeff_i (eps - eps_T x_M+,i).
+
+Slack (section 2.8.2): a tendon never carries compression. The series solve does not clip: when a
+stress comes out negative that tendon is set to zero and the other one is RE-SOLVED alone
+(sigma+ = B1 / A11 of (3.70)); the parallel solve treats every neuron as an element that carries no
+compression (element slack) and solves the resulting piecewise-linear, strictly monotone equation
+in delta exactly, so a tendon whose elements are all slack carries zero.
+
+Time stepping: the neuron states are updated with the previous stresses sigma(k-1) and the new
+temperatures, then the pair is solved (semi-implicit, as in the thesis). The sigma(k-1) loop
+chatters for large temperature steps (equations.md 2: Delta theta up to 187 deg per step above
+~0.1 K per update; reproduced here with 1 K steps), so :meth:`AntagonisticPair.advance` sub-steps
+temperature in increments of at most ``max_temperature_step_k`` = 0.05 K. A plain fixed-point
+iteration of sigma(k) inside a step was tried and rejected: with 1 K steps it settles on the slack
+branch (theta = 0 throughout), so sub-stepping is the only safe way offered.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from twin.errors import InvalidInput, InvalidParameter
+from twin.params import TwinParams
+from twin.sma.hrnn import Representation, ThreePhaseHRNN, ThreePhaseNeurons, ThreePhaseState
+
+__all__ = [
+    "PairGeometry",
+    "PairSolution",
+    "PairTrajectory",
+    "AntagonisticPair",
+    "solve_series_pair",
+    "solve_element_pair",
+    "prestrained_fraction",
+    "simulate_pair",
+    "simulate_cycle",
+]
+
+DEFAULT_MAX_TEMPERATURE_STEP_K = 0.05
+
+
+@dataclass(frozen=True)
+class PairGeometry:
+    """Tube and tendon constants of the planar pair.
+
+    Attributes:
+        stiffness_pa: K_tube = E I / (a^2 A) [Pa] (2.42).
+        length_m: Bending length L [m].
+        offset_m: Tendon offset a [m].
+        prestrain: eps_p, the tendon strain at theta = 0.
+    """
+
+    stiffness_pa: float
+    length_m: float
+    offset_m: float
+    prestrain: float
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness_pa", "length_m", "offset_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InvalidParameter(f"PairGeometry.{name} = {v!r}: must be finite and > 0")
+        if not (math.isfinite(self.prestrain) and self.prestrain >= 0):
+            raise InvalidParameter(f"PairGeometry.prestrain = {self.prestrain!r}: must be >= 0")
+
+    @classmethod
+    def from_params(cls, params: TwinParams | None = None) -> PairGeometry:
+        """From :class:`TwinParams` (K = ``tube_tendon_stiffness_pa``, L, a, eps_p)."""
+        p = params if params is not None else TwinParams()
+        return cls(
+            stiffness_pa=p.tube_tendon_stiffness_pa,
+            length_m=p.tube.length_m,
+            offset_m=p.tendon.offset_m,
+            prestrain=p.tendon.prestrain,
+        )
+
+    def theta_rad(self, sigma_plus_pa: Any, sigma_minus_pa: Any) -> np.ndarray:
+        """theta = L (sigma+ - sigma-) / (K a) [rad] (2.45)."""
+        return np.asarray(
+            self.length_m
+            * (np.asarray(sigma_plus_pa) - np.asarray(sigma_minus_pa))
+            / (self.stiffness_pa * self.offset_m)
+        )
+
+
+@dataclass(frozen=True)
+class PairSolution:
+    """Stresses [Pa], strains and angle [rad] of the pair at one instant."""
+
+    sigma_plus_pa: float
+    sigma_minus_pa: float
+    strain_plus: float
+    strain_minus: float
+    theta_rad: float
+
+    @property
+    def slack_plus(self) -> bool:
+        return self.sigma_plus_pa == 0.0
+
+    @property
+    def slack_minus(self) -> bool:
+        return self.sigma_minus_pa == 0.0
+
+
+@dataclass(frozen=True)
+class PairTrajectory:
+    """Per-sample arrays of a simulated temperature history."""
+
+    theta_rad: np.ndarray
+    sigma_plus_pa: np.ndarray
+    sigma_minus_pa: np.ndarray
+    strain_plus: np.ndarray
+    strain_minus: np.ndarray
+
+    @property
+    def theta_deg(self) -> np.ndarray:
+        return np.degrees(self.theta_rad)
+
+
+# --------------------------------------------------------------------------------------------
+# The two solves
+# --------------------------------------------------------------------------------------------
+
+
+def solve_series_pair(
+    c_plus: Any, x_plus: Any, c_minus: Any, x_minus: Any, stiffness_pa: float, prestrain: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stresses of the series pair (3.62)-(3.71) with slack re-solve; vectorised.
+
+    Tendon laws eps+- = C+- sigma+- + X+- (valid for sigma >= 0) and the tube constraint give
+    A11 sigma+ + A12 sigma- = B1, A21 sigma+ + A22 sigma- = B2 with A11 = C+ + 1/K,
+    A12 = A21 = -1/K, A22 = C- + 1/K, B1 = eps_p - X+, B2 = eps_p - X-. If sigma- < 0 it is set to 0
+    and sigma+ = B1 / A11 is re-solved (and the reverse); both are 0 when both are slack.
+
+    Returns:
+        (sigma+, sigma-) [Pa], both >= 0.
+    """
+    cp, xp = np.asarray(c_plus, float), np.asarray(x_plus, float)
+    cm, xm = np.asarray(c_minus, float), np.asarray(x_minus, float)
+    inv_k = 1.0 / stiffness_pa
+    a11, a22 = cp + inv_k, cm + inv_k
+    b1, b2 = prestrain - xp, prestrain - xm
+    det = a11 * a22 - inv_k * inv_k
+    sp = (b1 * a22 + inv_k * b2) / det  # Cramer with A12 = A21 = -1/K
+    sm = (a11 * b2 + inv_k * b1) / det
+    sp_alone = b1 / a11  # sigma- = 0: re-solve row 1 alone
+    sm_alone = b2 / a22  # sigma+ = 0: re-solve row 2 alone
+    # The tube constraint is strictly monotone in delta, so exactly one of the four slack patterns
+    # is consistent; a slack tendon's strain must not exceed its natural strain X.
+    both_taut = (sp >= 0) & (sm >= 0)
+    plus_only = (sp_alone >= 0) & (b2 + inv_k * sp_alone <= 0)
+    minus_only = (sm_alone >= 0) & (b1 + inv_k * sm_alone <= 0)
+    sigma_p = np.select([both_taut, plus_only], [sp, sp_alone], 0.0)
+    sigma_m = np.select([both_taut, plus_only, minus_only], [sm, 0.0, sm_alone], 0.0)
+    return np.asarray(sigma_p), np.asarray(sigma_m)
+
+
+def _active_sums(
+    q: np.ndarray, bp: np.ndarray, cum_k: np.ndarray, cum_kb: np.ndarray, upper: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sum k and sum k*bp over elements active at q (bp > q if upper else bp < q), bp sorted."""
+    if upper:
+        idx = np.searchsorted(bp, q, side="right")
+        return cum_k[-1] - cum_k[idx], cum_kb[-1] - cum_kb[idx]
+    idx = np.searchsorted(bp, q, side="left")
+    return cum_k[idx], cum_kb[idx]
+
+
+def solve_element_pair(
+    k_plus: Any,
+    natural_plus: Any,
+    k_minus: Any,
+    natural_minus: Any,
+    stiffness_pa: float,
+    prestrain: float,
+) -> tuple[float, float, float]:
+    """Exact solve of a pair of tendons made of no-compression linear elements.
+
+    Tendon stress sigma(eps) = sum_i k_i max(0, eps - e0_i) with element stiffness k_i = w_i^2
+    Eeff_i and natural strain e0_i = eps_T x_M+,i (parallel representation (3.25)-(3.26) with
+    element slack, section 3.8.3). With eps+ = eps_p - delta, eps- = eps_p + delta the tube
+    constraint g(delta) = sigma+(delta) - sigma-(delta) - K delta = 0 is piecewise linear and
+    strictly decreasing in delta; its root is found exactly between sorted breakpoints. With one
+    element per tendon (k = 1/C, e0 = X) this is the series solve with slack re-solve.
+
+    Returns:
+        (sigma+, sigma-, delta).
+    """
+    kp = np.ravel(np.asarray(k_plus, float))
+    km = np.ravel(np.asarray(k_minus, float))
+    # plus element active for delta < eps_p - e0; minus element active for delta > e0 - eps_p
+    bp_p = prestrain - np.ravel(np.asarray(natural_plus, float))
+    bp_m = np.ravel(np.asarray(natural_minus, float)) - prestrain
+    op, om = np.argsort(bp_p), np.argsort(bp_m)
+    bp_p, kp = bp_p[op], kp[op]
+    bp_m, km = bp_m[om], km[om]
+    zero = np.zeros(1)
+    cp_k = np.concatenate([zero, np.cumsum(kp)])
+    cp_kb = np.concatenate([zero, np.cumsum(kp * bp_p)])
+    cm_k = np.concatenate([zero, np.cumsum(km)])
+    cm_kb = np.concatenate([zero, np.cumsum(km * bp_m)])
+
+    def g(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s0p, s1p = _active_sums(q, bp_p, cp_k, cp_kb, upper=True)
+        s0m, s1m = _active_sums(q, bp_m, cm_k, cm_kb, upper=False)
+        sig_p = s1p - q * s0p  # sum k (bp - q) over active plus elements
+        sig_m = q * s0m - s1m  # sum k (q - bp) over active minus elements
+        return sig_p - sig_m - stiffness_pa * q, sig_p, sig_m
+
+    cand = np.unique(np.concatenate([bp_p, bp_m, zero]))
+    gv = g(cand)[0]
+    i = int(np.searchsorted(-gv, 0.0, side="right"))  # gv decreasing: first index with gv < 0
+    if i == 0:  # root below every breakpoint: slope -(sum k+ + K) there
+        q0, g0 = cand[0], gv[0]
+        slope = cp_k[-1] + stiffness_pa
+        delta = q0 + g0 / slope
+    elif i == cand.size:  # root above every breakpoint: slope -(sum k- + K) there
+        q0, g0 = cand[-1], gv[-1]
+        slope = cm_k[-1] + stiffness_pa
+        delta = q0 + g0 / slope
+    else:
+        q0, q1, g0, g1 = cand[i - 1], cand[i], gv[i - 1], gv[i]
+        delta = q0 + (q1 - q0) * g0 / (g0 - g1) if g0 != g1 else q0
+    _, sp, sm = g(np.array([delta]))
+    return max(float(sp[0]), 0.0), max(float(sm[0]), 0.0), float(delta)
+
+
+# --------------------------------------------------------------------------------------------
+# The stateful pair
+# --------------------------------------------------------------------------------------------
+
+
+def prestrained_fraction(neurons: ThreePhaseNeurons, prestrain: float) -> float:
+    """Uniform f_M+ at which the tendon's zero-stress strain equals ``prestrain``.
+
+    X = eps_T (f sum w^2 + w_M+^2) = eps_p, clipped to [0, 1] (1: fully detwinned, pretension
+    remains). The thesis' MAS initial state x+ - x- = 0.8 ~ eps_p / eps_T (equations.md 1.2) is
+    the same state: the installed tendon is just taut at theta = 0.
+    """
+    if neurons.batch_shape != ():
+        raise InvalidInput(f"prestrained_fraction: one network expected, got {neurons.shape}")
+    w2 = float(np.sum(neurons.weight**2))
+    wd2 = float(neurons.fixed_detwinned_weight**2)
+    if w2 <= 0 or neurons.transformation_strain <= 0:
+        return 1.0
+    return float(np.clip((prestrain / neurons.transformation_strain - wd2) / w2, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class PairState:
+    """A copy of the full state of an :class:`AntagonisticPair`."""
+
+    plus: ThreePhaseState
+    minus: ThreePhaseState
+    temperature_plus_k: float
+    temperature_minus_k: float
+    solution: PairSolution
+
+
+class AntagonisticPair:
+    """Two HRNN tendons on the tube, advanced quasi-statically.
+
+    Args:
+        neurons_plus: Neurons of the xz+ tendon, shape (n,).
+        neurons_minus: Neurons of the xz- tendon, shape (m,).
+        params: Geometry source (default :class:`TwinParams`), or a :class:`PairGeometry`.
+        representation: ``"series"`` (3.62-3.71, preferred) or ``"parallel"`` (3.49-3.61).
+        max_temperature_step_k: Largest temperature change per neuron update in :meth:`advance`.
+    """
+
+    def __init__(
+        self,
+        neurons_plus: ThreePhaseNeurons,
+        neurons_minus: ThreePhaseNeurons,
+        params: TwinParams | PairGeometry | None = None,
+        *,
+        representation: Representation = "series",
+        max_temperature_step_k: float = DEFAULT_MAX_TEMPERATURE_STEP_K,
+    ) -> None:
+        for name, nz in (("neurons_plus", neurons_plus), ("neurons_minus", neurons_minus)):
+            if nz.batch_shape != ():
+                raise InvalidInput(f"{name}: one network (n,) expected, got shape {nz.shape}")
+        if not (math.isfinite(max_temperature_step_k) and max_temperature_step_k > 0):
+            raise InvalidParameter(
+                f"max_temperature_step_k = {max_temperature_step_k!r}: must be finite and > 0"
+            )
+        self.geometry = (
+            params if isinstance(params, PairGeometry) else PairGeometry.from_params(params)
+        )
+        self.representation: Representation = representation
+        self.plus = ThreePhaseHRNN(neurons_plus, representation)
+        self.minus = ThreePhaseHRNN(neurons_minus, representation)
+        self.max_temperature_step_k = float(max_temperature_step_k)
+        self.temperature_plus_k = float("nan")
+        self.temperature_minus_k = float("nan")
+        self.solution = PairSolution(
+            0.0, 0.0, self.geometry.prestrain, self.geometry.prestrain, 0.0
+        )
+
+    # -- state ---------------------------------------------------------------------------------
+
+    def reset(
+        self,
+        temperature_plus_k: float,
+        temperature_minus_k: float,
+        *,
+        initial: Literal["prestrained", "detwinned"] = "prestrained",
+    ) -> PairSolution:
+        """Install the tendons at theta = 0 and solve the pair once (no neuron update).
+
+        Args:
+            initial: ``"prestrained"``: each tendon uniformly detwinned to
+                :func:`prestrained_fraction` (just taut at zero stress); ``"detwinned"``: fully
+                detwinned (f_M+ = 1).
+        """
+        eps_p = self.geometry.prestrain
+        for h, t in ((self.plus, temperature_plus_k), (self.minus, temperature_minus_k)):
+            if initial == "prestrained":
+                f = prestrained_fraction(h.neurons, eps_p)
+            elif initial == "detwinned":
+                f = 1.0
+            else:
+                raise InvalidInput(f"initial = {initial!r}; expected 'prestrained' or 'detwinned'")
+            h.reset(t, 0.0, state="detwinned", detwinned_fraction=f)
+        self.temperature_plus_k = float(temperature_plus_k)
+        self.temperature_minus_k = float(temperature_minus_k)
+        self.solution = self._solve()
+        return self.solution
+
+    @property
+    def state(self) -> PairState:
+        return PairState(
+            self.plus.state,
+            self.minus.state,
+            self.temperature_plus_k,
+            self.temperature_minus_k,
+            self.solution,
+        )
+
+    def set_state(self, state: PairState) -> None:
+        self.plus.set_state(state.plus)
+        self.minus.set_state(state.minus)
+        self.temperature_plus_k = state.temperature_plus_k
+        self.temperature_minus_k = state.temperature_minus_k
+        self.solution = state.solution
+
+    # -- solve and step ------------------------------------------------------------------------
+
+    def _solve(self) -> PairSolution:
+        g = self.geometry
+        if self.representation == "series":
+            cp, xp = self.plus.linearisation()
+            cm, xm = self.minus.linearisation()
+            sp_a, sm_a = solve_series_pair(cp, xp, cm, xm, g.stiffness_pa, g.prestrain)
+            sp, sm = float(sp_a), float(sm_a)
+            delta = (sp - sm) / g.stiffness_pa
+            eps_p, eps_m = g.prestrain - delta, g.prestrain + delta
+        else:
+            kp, ep = self._elements(self.plus)
+            km, em = self._elements(self.minus)
+            sp, sm, delta = solve_element_pair(kp, ep, km, em, g.stiffness_pa, g.prestrain)
+            eps_p, eps_m = g.prestrain - delta, g.prestrain + delta
+            # stores sigma_i(k-1) per neuron, clipped at zero (element slack)
+            self.plus.stress(eps_p, element_slack=True)
+            self.minus.stress(eps_m, element_slack=True)
+        return PairSolution(sp, sm, eps_p, eps_m, float(g.length_m * delta / g.offset_m))
+
+    @staticmethod
+    def _elements(h: ThreePhaseHRNN) -> tuple[np.ndarray, np.ndarray]:
+        """Element stiffnesses w^2 Eeff_i and natural strains eps_T x_M+,i, fixed neurons last."""
+        nz = h.neurons
+        k = np.concatenate(
+            [
+                nz.weight**2 / h.neuron_compliance(),
+                [float(nz.fixed_detwinned_weight**2) * nz.e_martensite_pa],
+                [float(nz.fixed_austenite_weight**2) * nz.e_austenite_pa],
+            ]
+        )
+        e0 = np.concatenate([nz.transformation_strain * h.f_m, [nz.transformation_strain], [0.0]])
+        return k, e0
+
+    def step(self, temperature_plus_k: float, temperature_minus_k: float) -> PairSolution:
+        """One update at the new temperatures: neurons with sigma(k-1), then the pair solve.
+
+        Semi-implicit as in the thesis (3.24, section 3.8.3); keep the temperature change per call
+        at or below ~0.05 K (or use :meth:`advance`).
+        """
+        for name, t in (
+            ("temperature_plus_k", temperature_plus_k),
+            ("temperature_minus_k", temperature_minus_k),
+        ):
+            if not math.isfinite(t) or t <= 0:
+                raise InvalidInput(f"{name} = {t!r}: must be finite and > 0 K")
+        sol = self.solution
+        if self.representation == "series":
+            self.plus.update(sol.sigma_plus_pa, temperature_plus_k)
+            self.minus.update(sol.sigma_minus_pa, temperature_minus_k)
+        else:  # per-neuron sigma_i(k-1), stored (clipped at 0) by the last solve
+            self.plus.update(None, temperature_plus_k)
+            self.minus.update(None, temperature_minus_k)
+        self.solution = self._solve()
+        self.temperature_plus_k = float(temperature_plus_k)
+        self.temperature_minus_k = float(temperature_minus_k)
+        return self.solution
+
+    def advance(self, temperature_plus_k: float, temperature_minus_k: float) -> PairSolution:
+        """Move from the present temperatures to new ones safely.
+
+        The temperature change is split into equal sub-steps of at most
+        ``max_temperature_step_k`` (equations.md 2: the sigma(k-1) loop chatters above ~0.1 K per
+        update); each sub-step is one :meth:`step`. A zero change still does one step (a hold).
+        """
+        if math.isnan(self.temperature_plus_k):
+            raise InvalidInput("advance: call reset() first")
+        t0p, t0m = self.temperature_plus_k, self.temperature_minus_k
+        span = max(abs(temperature_plus_k - t0p), abs(temperature_minus_k - t0m))
+        if not math.isfinite(span):
+            raise InvalidInput(
+                f"advance: temperatures ({temperature_plus_k!r}, {temperature_minus_k!r}) K "
+                "must be finite"
+            )
+        n = max(1, math.ceil(span / self.max_temperature_step_k - 1e-9))
+        sol = self.solution
+        for k in range(1, n + 1):
+            f = k / n
+            sol = self.step(
+                t0p + (temperature_plus_k - t0p) * f, t0m + (temperature_minus_k - t0m) * f
+            )
+        return sol
+
+
+# --------------------------------------------------------------------------------------------
+# Reference simulation
+# --------------------------------------------------------------------------------------------
+
+
+def simulate_pair(
+    neurons_plus: ThreePhaseNeurons,
+    neurons_minus: ThreePhaseNeurons,
+    temperatures_plus_k: Any,
+    temperatures_minus_k: Any,
+    params: TwinParams | PairGeometry | None = None,
+    *,
+    representation: Representation = "series",
+    max_temperature_step_k: float = DEFAULT_MAX_TEMPERATURE_STEP_K,
+    initial: Literal["prestrained", "detwinned"] = "prestrained",
+) -> PairTrajectory:
+    """Quasi-static response of the pair to two temperature histories [K].
+
+    The tendons are installed at the first sample's temperatures (:meth:`AntagonisticPair.reset`);
+    each later sample is reached with :meth:`AntagonisticPair.advance` (sub-steps of at most
+    ``max_temperature_step_k``). Sample 0 is the installed state.
+    """
+    tp = np.asarray(temperatures_plus_k, dtype=float).ravel()
+    tm = np.asarray(temperatures_minus_k, dtype=float).ravel()
+    if tp.shape != tm.shape or tp.size == 0:
+        raise InvalidInput(
+            f"temperature histories: shapes {tp.shape} and {tm.shape} must be equal and non-empty"
+        )
+    if not (np.all(np.isfinite(tp)) and np.all(np.isfinite(tm))):
+        raise InvalidInput("temperature histories must be finite")
+    pair = AntagonisticPair(
+        neurons_plus,
+        neurons_minus,
+        params,
+        representation=representation,
+        max_temperature_step_k=max_temperature_step_k,
+    )
+    sols = [pair.reset(float(tp[0]), float(tm[0]), initial=initial)]
+    for a, b in zip(tp[1:], tm[1:], strict=True):
+        sols.append(pair.advance(float(a), float(b)))
+    return PairTrajectory(
+        theta_rad=np.array([s.theta_rad for s in sols]),
+        sigma_plus_pa=np.array([s.sigma_plus_pa for s in sols]),
+        sigma_minus_pa=np.array([s.sigma_minus_pa for s in sols]),
+        strain_plus=np.array([s.strain_plus for s in sols]),
+        strain_minus=np.array([s.strain_minus for s in sols]),
+    )
+
+
+def simulate_cycle(
+    neurons_plus: ThreePhaseNeurons,
+    neurons_minus: ThreePhaseNeurons,
+    temperatures_plus_k: Any,
+    temperatures_minus_k: Any,
+    params: TwinParams | PairGeometry | None = None,
+    **kw: Any,
+) -> np.ndarray:
+    """theta [rad] per sample of :func:`simulate_pair` (the reference for the MuJoCo loop)."""
+    return simulate_pair(
+        neurons_plus, neurons_minus, temperatures_plus_k, temperatures_minus_k, params, **kw
+    ).theta_rad
