@@ -55,6 +55,8 @@ __all__ = [
     "ziegler_nichols",
     "ClosedLoopStep",
     "simulate_step",
+    "max_sensitivity",
+    "TuningCost",
     "optimise_gains",
     "TuningResult",
     "tune",
@@ -104,9 +106,9 @@ THESIS_GAINS = PidGains.from_degrees(
 TWIN_TUNED_GAINS: dict[str, PidGains] = {
     # Provisional: tune(thermal_surrogate_plant(ThermalParams()), kind=...) with the defaults below
     # (docs/decisions.md 2026-12-13). Replace by the same tune() run against the twin's plane plant.
-    "pi": PidGains(kp=4.480, ki=5.209, provenance="provisional: tune() on thermal_surrogate_plant"),
+    "pi": PidGains(kp=3.261, ki=1.482, provenance="provisional: tune() on thermal_surrogate_plant"),
     "pid": PidGains(
-        kp=11.87, ki=9.536, kd=3.350, provenance="provisional: tune() on thermal_surrogate_plant"
+        kp=5.394, ki=3.668, kd=1.736, provenance="provisional: tune() on thermal_surrogate_plant"
     ),
 }
 """Slots for the twin-tuned "pi" and "pid" presets of the registry."""
@@ -165,18 +167,24 @@ class PlanePid:
         self.feedforward = feedforward
         self.reset()
 
-    def reset(self, u0: float = 0.0) -> None:
-        """Clear the state. Bumpless: the first valid update outputs ``u0`` exactly.
+    def reset(self, u0: float | None = None) -> None:
+        """Clear the state (integrator 0, no previous sample, output 0).
 
-        The integrator is then set to u0 - P - D - FF of that first update, and the derivative
-        filter starts at the first measurement (so no kick from a stale previous sample).
+        Args:
+            u0: None for a cold start, exactly (4.8) from zero state. A number asks for a bumpless
+                start: the first valid update outputs ``u0`` (clipped to the limits) exactly, the
+                integrator being set to u0 - P - D - FF of that update. Either way the derivative
+                filter starts at the first measurement, so there is no kick from a stale sample.
         """
         self.integral = 0.0
         self.derivative = 0.0
         self.y_filtered: float | None = None
         self.t_sample_s: float | None = None
-        self.u = float(np.clip(u0, self.u_min, self.u_max))
-        self._pending_u0: float | None = self.u
+        self._pending_u0: float | None = None
+        self.u = 0.0
+        if u0 is not None:
+            self.u = float(np.clip(u0, self.u_min, self.u_max))
+            self._pending_u0 = self.u
         self.flags = ControllerFlag.NOT_MEASURED_YET
 
     def update(self, r: float, y: float, t_sample_s: float, valid: bool = True) -> float:
@@ -238,7 +246,8 @@ class PidController:
     Args:
         gains: one :class:`PidGains` for both planes, or a pair (xz, yz).
         name: registry name written to the run summary.
-        initial_duty: duties to start from bumplessly after :meth:`reset` (default zeros).
+        initial_duty: duties to start from bumplessly after :meth:`reset` (default None: a cold
+            start from zero state, exactly (4.8)).
         **plane_options: passed to each :class:`PlanePid` (ts_s, derivative_filter_s, anti_windup,
             tracking_time_s, feedforward).
     """
@@ -259,8 +268,10 @@ class PidController:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the state; the first update after it starts from ``initial_duty`` bumplessly."""
-        u0 = (0.0, 0.0) if self.initial_duty is None else duty_to_planes(self.initial_duty)
+        """Forget the state; with ``initial_duty`` the first update outputs it (bumpless)."""
+        u0: tuple[float | None, float | None] = (None, None)
+        if self.initial_duty is not None:
+            u0 = duty_to_planes(self.initial_duty)
         for plane, u in zip(self.planes, u0, strict=True):
             plane.reset(u)
         self.flags = int(ControllerFlag.NOT_MEASURED_YET)
@@ -450,8 +461,65 @@ def simulate_step(
     )
 
 
-def _cost(res: ClosedLoopStep, overshoot_weight: float, effort_weight: float) -> float:
-    return res.itae + overshoot_weight * res.overshoot**2 + effort_weight * res.effort
+def max_sensitivity(
+    model: Fopdt,
+    gains: PidGains,
+    ts_s: float = DEFAULT_TS_S,
+    derivative_filter_s: float = 0.1,
+) -> float:
+    """Ms = max_w |1 / (1 + C(jw) G(jw))| of the loop on the FOPDT model (robustness measure).
+
+    G = K e^{-jw(L + 1.5 ts)} / (1 + jw T): the identified plant plus the loop's one-sample
+    measurement delay and half a sample of zero-order hold. C = kp + ki/(jw) + kd jw/(1 + jw Tf)
+    (the feedback path: derivative on the filtered measurement). Ms <= 1.7 keeps a gain margin
+    >= 2.4 and a phase margin >= 34 deg; larger values mean a loop close to oscillation.
+    """
+    delay = model.dead_time_s + 1.5 * ts_s
+    w = np.logspace(-4.0, np.log10(math.pi / ts_s), 4000) / 1.0
+    jw = 1j * w
+    plant = abs(model.gain) * np.exp(-jw * delay) / (1.0 + jw * model.time_constant_s)
+    ctrl = gains.kp + gains.ki / jw + gains.kd * jw / (1.0 + jw * derivative_filter_s)
+    return float(np.max(np.abs(1.0 / (1.0 + ctrl * plant))))
+
+
+@dataclass(frozen=True)
+class TuningCost:
+    """Closed-loop step cost: ITAE + overshoot_weight overshoot^2 + effort_weight mean|u|, plus
+    sensitivity_weight (Ms - max_sensitivity)^2 when the FOPDT model's Ms exceeds the bound.
+
+    The Ms bound is what keeps the optimum from the high-gain, near-bang-bang answer that a
+    noise-free simulation rewards (measured on the thermal surrogate: kp > 100 /rad unbounded).
+    None disables it (pure performance, e.g. to compare with ITAE tables).
+    """
+
+    overshoot_weight: float = 1000.0
+    effort_weight: float = 0.0
+    max_sensitivity: float | None = 1.7
+    sensitivity_weight: float = 1000.0
+
+    def __call__(self, res: ClosedLoopStep, ms: float | None = None) -> float:
+        cost = res.itae + self.overshoot_weight * res.overshoot**2 + self.effort_weight * res.effort
+        if self.max_sensitivity is not None and ms is not None:
+            cost += self.sensitivity_weight * max(0.0, ms - self.max_sensitivity) ** 2
+        return float(cost)
+
+
+def _evaluate(
+    plant_factory: PlantFactory,
+    gains: PidGains,
+    reference_rad: float,
+    duration_s: float,
+    ts_s: float,
+    cost: TuningCost,
+    model: Fopdt | None,
+    plane_options: dict[str, object],
+) -> float:
+    res = simulate_step(plant_factory, gains, reference_rad, duration_s, ts_s, **plane_options)
+    ms = None
+    if model is not None and cost.max_sensitivity is not None:
+        tf = float(plane_options.get("derivative_filter_s", 0.1))  # type: ignore[arg-type]
+        ms = max_sensitivity(model, gains, ts_s, tf)
+    return cost(res, ms)
 
 
 def optimise_gains(
@@ -459,17 +527,20 @@ def optimise_gains(
     initial: PidGains,
     reference_rad: float,
     duration_s: float = 60.0,
-    overshoot_weight: float = 1000.0,
-    effort_weight: float = 0.0,
-    max_evaluations: int = 120,
+    cost: TuningCost | None = None,
+    model: Fopdt | None = None,
+    max_evaluations: int = 150,
     ts_s: float = DEFAULT_TS_S,
     **plane_options: object,
 ) -> tuple[PidGains, float, int]:
-    """Nelder-Mead on log(kp, ki[, kd]) minimising ITAE + w_os overshoot^2 + w_u effort.
+    """Nelder-Mead on log(kp, ki[, kd]) minimising :class:`TuningCost` of closed-loop steps.
 
-    Deterministic (no randomness), so the same plant gives the same gains. Returns (gains, cost,
-    number of closed-loop evaluations). A PI initial guess (kd = 0) stays a PI.
+    Deterministic (no randomness), so the same plant gives the same gains. The first simplex
+    divides each gain by e^0.5 (Ziegler-Nichols is aggressive: quarter decay). The Ms bound needs
+    ``model`` (without one it is not applied). Returns (gains, cost, evaluations). A PI initial
+    guess (kd = 0) stays a PI.
     """
+    cost = cost or TuningCost()
     use_kd = initial.kd > 0.0
     x0 = np.log([initial.kp, max(initial.ki, 1e-9)] + ([initial.kd] if use_kd else []))
 
@@ -477,17 +548,22 @@ def optimise_gains(
         kd = float(np.exp(x[2])) if use_kd else 0.0
         return PidGains(float(np.exp(x[0])), float(np.exp(x[1])), kd)
 
-    def cost(x: NDArray[np.float64]) -> float:
-        res = simulate_step(
-            plant_factory, gains_of(x), reference_rad, duration_s, ts_s, **plane_options
+    def objective(x: NDArray[np.float64]) -> float:
+        return _evaluate(
+            plant_factory, gains_of(x), reference_rad, duration_s, ts_s, cost, model, plane_options
         )
-        return _cost(res, overshoot_weight, effort_weight)
 
+    simplex = np.vstack([x0, x0 - 0.5 * np.eye(len(x0))])
     opt = minimize(
-        cost,
+        objective,
         x0,
         method="Nelder-Mead",
-        options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4},
+        options={
+            "maxfev": max_evaluations,
+            "xatol": 1e-3,
+            "fatol": 1e-4,
+            "initial_simplex": simplex,
+        },
     )
     best = gains_of(opt.x)
     return (
@@ -507,6 +583,7 @@ class TuningResult:
     initial_gains: PidGains
     initial_cost: float
     evaluations: int
+    max_sensitivity: float
 
 
 def tune(
@@ -517,9 +594,8 @@ def tune(
     reference_rad: float = math.radians(50.0),
     identify_s: float = 90.0,
     duration_s: float = 60.0,
-    overshoot_weight: float = 1000.0,
-    effort_weight: float = 0.0,
-    max_evaluations: int = 120,
+    cost: TuningCost | None = None,
+    max_evaluations: int = 150,
     ts_s: float = DEFAULT_TS_S,
     **plane_options: object,
 ) -> TuningResult:
@@ -532,29 +608,24 @@ def tune(
         step_command, initial_command: open-loop identification step (signed plane command).
         reference_rad: closed-loop step the cost is measured on.
         identify_s, duration_s: lengths of the open-loop and closed-loop experiments [s].
-        overshoot_weight, effort_weight, max_evaluations: see :func:`optimise_gains`.
+        cost: the :class:`TuningCost` (default: ITAE, overshoot penalty, Ms <= 1.7).
+        max_evaluations: closed-loop runs allowed to Nelder-Mead.
         **plane_options: :class:`PlanePid` options used in every closed-loop run (anti-windup,
             derivative filter); use the same ones in the controller you deploy.
     """
+    cost = cost or TuningCost()
     model = identify_fopdt(
         plant_factory, step_command, initial_command, duration_s=identify_s, ts_s=ts_s
     )
     init = ziegler_nichols(model, kind, ts_s)
-    init_res = simulate_step(plant_factory, init, reference_rad, duration_s, ts_s, **plane_options)
-    gains, cost, nfev = optimise_gains(
-        plant_factory,
-        init,
-        reference_rad,
-        duration_s,
-        overshoot_weight,
-        effort_weight,
-        max_evaluations,
-        ts_s,
-        **plane_options,
+    opts = dict(plane_options)
+    init_cost = _evaluate(plant_factory, init, reference_rad, duration_s, ts_s, cost, model, opts)
+    gains, best, nfev = optimise_gains(
+        plant_factory, init, reference_rad, duration_s, cost, model, max_evaluations, ts_s, **opts
     )
-    return TuningResult(
-        gains, cost, model, init, _cost(init_res, overshoot_weight, effort_weight), nfev + 1
-    )
+    tf = float(opts.get("derivative_filter_s", 0.1))  # type: ignore[arg-type]
+    ms = max_sensitivity(model, gains, ts_s, tf)
+    return TuningResult(gains, best, model, init, init_cost, nfev + 1, ms)
 
 
 def thermal_surrogate_plant(
