@@ -8,19 +8,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from twin.errors import InvalidInput
-from twin.params import SmaParams
+from twin.params import SmaParams, TwinParams
 from twin.sma.mas import (
     MasMaterial,
     barriers,
     free_energy,
     grain_offsets,
     loop_plateaus,
+    simulate_heated_wire,
     simulate_strain,
     simulate_stress,
     strain_from_stress,
     stress_from_strain,
     transition_rates,
 )
+from twin.thermal import SleeveThermal, tendon_resistance_ohm
 
 MAT = MasMaterial.from_params(SmaParams())
 C0 = 273.15
@@ -178,3 +180,45 @@ def test_bad_inputs_are_rejected() -> None:
         simulate_strain(t[::-1], 0.0, 300.0, MAT)
     with pytest.raises(InvalidInput, match="strain"):
         simulate_strain(t, float("nan"), 300.0, MAT)
+
+
+def _recovery_time_s(run) -> float:
+    """63 % time of the strain recovery of a heated wire (from the start of heating)."""
+    eps = run.strain
+    frac = (eps[0] - eps) / (eps[0] - eps[-1])
+    return float(np.interp(1 - np.exp(-1), frac, run.t_s))
+
+
+def test_heated_bare_wire_recovers_its_strain_and_latent_heat_slows_it() -> None:
+    params = TwinParams()
+    load = 0.2 * 9.81 / params.tendon.area_m2  # Fig 2.16: 200 g on the wire, 155 MPa
+    t = np.linspace(0.0, 10.0, 201)
+    bare = SleeveThermal(params, n_tendons=1, bare_wire=True, convection_w_m2k=110.0)
+    run = simulate_heated_wire(t, 0.25, load, bare, MAT)
+    assert run.x_austenite[-1, 0] > 0.999  # fully recovered
+    assert run.strain[0] - run.strain[-1] == pytest.approx(
+        MAT.transformation_strain + load / 30e9 - load / 70e9, rel=1e-3
+    )
+    # the wire crosses sigma_M(T) = load at 75 C while it transforms
+    k = int(np.argmin(np.abs(run.x_plus[:, 0] - 0.5)))
+    want = MAT.reference_temperature_k + (load - MAT.sigma_m_ref_pa) / MAT.stress_slope_pa_k
+    assert run.temperature_k[k] == pytest.approx(want, abs=1.5)
+    # M -> A absorbs heat (+H dx/dt with dx/dt < 0): without latent heat it recovers sooner
+    no_latent = params.replace(sma={"latent_heat_j_m3": 0.0})
+    bare0 = SleeveThermal(no_latent, n_tendons=1, bare_wire=True, convection_w_m2k=110.0)
+    run0 = simulate_heated_wire(t, 0.25, load, bare0, MAT)
+    assert _recovery_time_s(run0) < _recovery_time_s(run) - 0.1
+
+
+def test_sleeved_wire_at_0p25_a_stays_below_the_recovery_temperature() -> None:
+    params = TwinParams()
+    load = 0.2 * 9.81 / params.tendon.area_m2
+    t = np.linspace(0.0, 60.0, 61)
+    sleeve = SleeveThermal(params, n_tendons=1)
+    run = simulate_heated_wire(t, 0.25, load, sleeve, MAT)
+    r_m = float(tendon_resistance_ohm(params, 1.0, 0.0))
+    steady = sleeve.ambient_temperature_k + 0.25**2 * r_m * sleeve.steady_gain_k_w  # 340 K
+    want = MAT.reference_temperature_k + (load - MAT.sigma_m_ref_pa) / MAT.stress_slope_pa_k
+    assert steady < want
+    assert run.temperature_k[-1] == pytest.approx(steady, abs=1.0)
+    assert run.x_plus[-1, 0] > 0.999  # no recovery at all

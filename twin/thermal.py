@@ -423,6 +423,11 @@ class SleeveThermal:
         return float(np.linalg.solve(self._stiff, np.eye(self.n_states)[:, 0])[0])
 
     @property
+    def system_matrices(self) -> tuple[FloatArray, FloatArray]:
+        """``(A, B)`` of ``dy/dt = A y + B P`` per tendon, ``y`` the rises [K], ``P`` [W]."""
+        return self._a.copy(), self._b.copy()
+
+    @property
     def time_constants_s(self) -> FloatArray:
         """Time constants [s] of the linear model, slowest first (``-1 / eig(A)``)."""
         ev = np.linalg.eigvals(self._a).real

@@ -42,6 +42,7 @@ from scipy.integrate import solve_ivp
 
 from twin.errors import InvalidInput, PhysicsError
 from twin.params import SmaParams
+from twin.thermal import SleeveThermal, tendon_resistance_ohm
 
 __all__ = [
     "BOLTZMANN_J_K",
@@ -56,6 +57,7 @@ __all__ = [
     "simulate_strain",
     "simulate_stress",
     "loop_plateaus",
+    "simulate_heated_wire",
 ]
 
 BOLTZMANN_J_K = 1.380649e-23
@@ -461,3 +463,81 @@ def loop_plateaus(run: MasRun, strain_lo: float, strain_hi: float) -> tuple[floa
             f"{strain_hi}]"
         )
     return float(np.median(run.stress_pa[up])), float(np.median(run.stress_pa[down]))
+
+
+def simulate_heated_wire(
+    times_s: ArrayLike,
+    current_a: History,
+    stress_pa: History,
+    thermal: SleeveThermal,
+    mat: MasMaterial,
+    *,
+    x0: tuple[float, float] = (1.0, 0.0),
+    method: str = "BDF",
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_step_s: float | None = None,
+) -> MasRun:
+    """One Joule-heated wire under a stress history: MAS coupled two-way to the thermal model.
+
+    The thermal model (:class:`twin.thermal.SleeveThermal`, sleeve or bare wire, tendon 0 of its
+    state as the start) is driven by ``i^2 R(x)`` (2.16) plus the latent heat
+    ``H V_w (dx+/dt + dx-/dt)`` (2.15, sign corrected), and its wire temperature drives the phase
+    kinetics (2.10/2.11): the thesis' complete single-tendon model of section 2.7. This is the
+    Fig 2.16/2.17 experiment: a dead load on a wire heated by a constant current.
+
+    Args:
+        current_a: the current history [A] (its sign does not matter).
+        stress_pa: the stress history [Pa] (a dead load is a constant).
+        thermal: a physical thermal model; it is not modified.
+        x0: initial (x+, x-), default detwinned M+.
+    """
+    t = np.asarray(times_s, dtype=float).reshape(-1)
+    if t.size < 2 or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
+        raise InvalidInput("MAS: times_s must be finite and strictly increasing (>= 2 samples)")
+    cur = _history(current_a, "current_a")
+    sig = _history(stress_pa, "stress_pa")
+    offsets = np.zeros(1)
+    xp0, xm0 = _initial(x0, offsets)
+    a_mat, b_vec = thermal.system_matrices
+    m = b_vec.size
+    amb = thermal.ambient_temperature_k
+    latent = thermal.params.sma.latent_heat_j_m3 * thermal.wire_volume_m3
+    t_floor = mat.lowest_temperature_k + 1.0
+
+    def rates(tt: float, y: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+        xp, xm = np.clip(y[m : m + 1], 0.0, 1.0), np.clip(y[m + 1 :], 0.0, 1.0)
+        # a Newton iterate may try any temperature; the rates are evaluated within the model's
+        # range, the accepted trajectory is checked below
+        temp_k = max(amb + float(y[0]), t_floor)
+        p_pa, p_ap, p_ma, p_am = transition_rates(sig(tt), temp_k, mat)
+        xa = 1.0 - xp - xm
+        dxp, dxm = -p_pa * xp + p_ap * xa, -p_ma * xm + p_am * xa
+        i = cur(tt)
+        power = i * i * float(tendon_resistance_ohm(thermal.params, xp[0], xm[0]))
+        return dxp, dxm, power + latent * float(dxp[0] + dxm[0])
+
+    def rhs(tt: float, y: FloatArray) -> FloatArray:
+        dxp, dxm, power = rates(tt, y)
+        return np.concatenate([a_mat @ y[:m] + b_vec * power, dxp, dxm])
+
+    y0 = np.concatenate([thermal.get_state()[0], xp0, xm0])
+    sol = solve_ivp(
+        rhs,
+        (t[0], t[-1]),
+        y0,
+        method=method,
+        t_eval=t,
+        rtol=rtol,
+        atol=atol,
+        max_step=float(np.min(np.diff(t))) if max_step_s is None else max_step_s,
+    )
+    if not sol.success or not np.all(np.isfinite(sol.y)):
+        raise PhysicsError(f"MAS heated wire: solve_ivp ({method}) failed: {sol.message}")
+    for temp_k in amb + sol.y[0]:
+        _check_temperature(mat, float(temp_k), offsets)
+    xp = np.clip(sol.y[m : m + 1].T, 0.0, 1.0)
+    xm = np.clip(sol.y[m + 1 :].T, 0.0, 1.0)
+    sig_t = np.array([sig(tt) for tt in t])
+    eps = strain_from_stress(sig_t[:, None], xp, xm, mat).mean(axis=1)
+    return MasRun(t, amb + sol.y[0], sig_t, eps, xp, xm, int(sol.nfev))
