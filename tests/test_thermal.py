@@ -190,15 +190,18 @@ def test_sleeve_steady_gain_is_conduction_and_convection_in_series() -> None:
 def test_sleeve_time_constants_vs_the_identified_model() -> None:
     model = SleeveThermal(P)
     t = np.linspace(0.0, 120.0, 24001)
-    t63_sleeve = rise_time_63_s(t, model.step_response_k(1.0, t))
-    t63_ident = rise_time_63_s(t, _analytic_step(1.0, t))
+    t63_sleeve = rise_time_63_s(t, model.step_response_k(1.0, t), model.steady_gain_k_w)
+    t63_ident = rise_time_63_s(t, _analytic_step(1.0, t), 740.0)
     slow, fast = model.time_constants_s
     # total heat capacity through the convective resistance bounds the slow mode from above
     upper = (model.wire_capacity_j_k + model.sleeve_capacity_j_k) * model.steady_gain_k_w
     assert 0.8 * upper < slow < upper
     assert fast < 0.1  # the thin sleeve equilibrates with the wire within a tenth of a second
     assert t63_sleeve == pytest.approx(7.2, abs=0.3)  # equations.md 2
-    assert t63_ident == pytest.approx(4.94, abs=0.05)
+    # the identified model's own 63 % time: 518 (1 - e^(-t/3)) + 222 (1 - e^(-t/20)) = 0.632 * 740
+    rest = 518 * (1 - math.exp(-t63_ident / 3)) + 222 * (1 - math.exp(-t63_ident / 20))
+    assert rest == pytest.approx((1 - math.exp(-1)) * 740, rel=1e-6)
+    assert t63_ident == pytest.approx(4.96, abs=0.01)
     assert 1.0 < t63_sleeve / t63_ident < 2.0
 
 

@@ -129,11 +129,14 @@ def duty_for_rise(rise_k: ArrayLike, params: ThermalParams) -> FloatArray:
     return np.clip(np.asarray(rise_k, dtype=float) / params.full_duty_rise_k, 0.0, 1.0)
 
 
-def rise_time_63_s(times_s: ArrayLike, rise: ArrayLike) -> float:
-    """First time the step response ``rise`` reaches 63.2 % of its last value (linear interp)."""
+def rise_time_63_s(times_s: ArrayLike, rise: ArrayLike, final: float | None = None) -> float:
+    """First time the step response ``rise`` reaches 63.2 % of ``final`` (default: its last value).
+
+    Linear interpolation between samples; the responses start from 0.
+    """
     t = np.asarray(times_s, dtype=float)
     y = np.asarray(rise, dtype=float)
-    target = (1.0 - math.exp(-1.0)) * y[-1]
+    target = (1.0 - math.exp(-1.0)) * (y[-1] if final is None else final)
     k = int(np.argmax(y >= target))
     if k == 0:
         return float(t[0])
