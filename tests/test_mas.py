@@ -222,3 +222,21 @@ def test_sleeved_wire_at_0p25_a_stays_below_the_recovery_temperature() -> None:
     assert steady < want
     assert run.temperature_k[-1] == pytest.approx(steady, abs=1.0)
     assert run.x_plus[-1, 0] > 0.999  # no recovery at all
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    sigma=st.floats(-400e6, 400e6),
+    temp_c=st.floats(20.0, 120.0),
+    xp0=st.floats(0.0, 1.0),
+    share=st.floats(0.0, 1.0),
+)
+def test_phase_fractions_stay_in_the_simplex(
+    sigma: float, temp_c: float, xp0: float, share: float
+) -> None:
+    t = np.linspace(0.0, 0.5, 11)
+    x0 = (xp0, (1.0 - xp0) * share)
+    run = simulate_stress(t, sigma, C0 + temp_c, MAT, x0=x0)
+    xa = run.x_austenite
+    assert np.all(run.x_plus >= 0) and np.all(run.x_minus >= 0)
+    assert np.all(xa >= -1e-6) and np.all(xa <= 1.0 + 1e-12)
