@@ -350,6 +350,11 @@ class ThreePhaseHRNN:
         self._inv_em = 1.0 / nz.e_martensite_pa
         self._dinv = 1.0 / nz.e_austenite_pa - 1.0 / nz.e_martensite_pa
         self._eps_t = nz.transformation_strain
+        self._c_const = (
+            self._inv_em * np.sum(self._w2, axis=-1)
+            + self._wd2 * self._inv_em
+            + self._wa2 * (self._inv_em + self._dinv)
+        )
         self.f_m = np.ones(shape)
         self.f_a = np.zeros(shape)
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
@@ -529,9 +534,12 @@ class ThreePhaseHRNN:
         C = sum w^2 / Eeff_i (+ w_M+^2/E_M + w_A^2/E_A of the fixed neurons) [1/Pa] and
         X = eps_T (sum w^2 x_M+,i + w_M+^2), from (3.19) and (3.23).
         """
-        c = np.sum(self._w2 * self.neuron_compliance(), axis=-1)
-        c = c + self._wd2 * self._inv_em + self._wa2 * (self._inv_em + self._dinv)
-        x = self._eps_t * (np.sum(self._w2 * self.f_m, axis=-1) + self._wd2)
+        x_a = self._b1
+        np.multiply(self.f_m, self.f_a, out=x_a)
+        np.subtract(self.f_a, x_a, out=x_a)  # x_A = (1 - f_M+) f_A
+        # sum w^2 (1/E_M + x_A (1/E_A - 1/E_M)) with sum w^2 precomputed
+        c = self._c_const + self._dinv * np.einsum("...i,...i->...", self._w2, x_a)
+        x = self._eps_t * (np.einsum("...i,...i->...", self._w2, self.f_m) + self._wd2)
         return np.asarray(c), np.asarray(x)
 
     def strain(self, stress_pa: Any) -> np.ndarray:
