@@ -50,6 +50,8 @@ __all__ = [
     "PlanePid",
     "PidController",
     "temperature_feedforward",
+    "DutyStep",
+    "plane_plant",
     "Fopdt",
     "identify_fopdt",
     "ziegler_nichols",
@@ -338,6 +340,43 @@ class Fopdt:
         """Response to a step ``du`` at t = 0."""
         tt = np.clip(np.asarray(t_s, float) - self.dead_time_s, 0.0, None)
         return self.gain * du * -np.expm1(-tt / self.time_constant_s)
+
+
+DutyStep = Callable[[NDArray[np.float64]], TipMeasurement]
+"""Apply four duties (xz+, xz-, yz+, yz-) for one control period, return the tip measurement."""
+
+
+def plane_plant(make_duty_step: Callable[[], DutyStep], plane: str = "xz") -> PlantFactory:
+    """Adapt a four-duty plant (the twin, the rig) to the one-plane plant that tuning needs.
+
+    Args:
+        make_duty_step: returns a fresh plant at rest as a :data:`DutyStep` (e.g. resets the twin
+            and returns ``lambda duty: <step the twin with duty, measure>``).
+        plane: "xz" or "yz"; the other plane's tendons stay off.
+
+    Returns:
+        A :data:`PlantFactory`: the plane command goes through the split, the plane angle
+        (4.1/4.2) of the measurement comes back; an invalid measurement repeats the last angle.
+    """
+    if plane not in ("xz", "yz"):
+        raise InvalidParameter(f"plane = {plane!r}; expected 'xz' or 'yz'")
+    index = 0 if plane == "xz" else 1
+
+    def factory() -> PlaneStep:
+        step4 = make_duty_step()
+        last = 0.0
+
+        def step(u: float) -> float:
+            nonlocal last
+            duty = planes_to_duty(u, 0.0) if index == 0 else planes_to_duty(0.0, u)
+            m = step4(duty)
+            if m.valid:
+                last = float(plane_angles(m.theta_rad, m.phi_rad)[index])
+            return last
+
+        return step
+
+    return factory
 
 
 def _run_open_loop(

@@ -17,6 +17,7 @@ from controllers.pid import (
     TuningCost,
     identify_fopdt,
     max_sensitivity,
+    plane_plant,
     simulate_step,
     temperature_feedforward,
     thermal_surrogate_plant,
@@ -288,6 +289,36 @@ def test_max_sensitivity_matches_the_analytic_pure_delay_loop():
     m = Fopdt(gain=2.0, time_constant_s=5.0, dead_time_s=1.0)
     assert max_sensitivity(m, ziegler_nichols(m, "pi")) > 2.5
     assert max_sensitivity(m, PidGains(kp=0.3, ki=0.06)) < 1.3
+
+
+def test_plane_plant_drives_one_plane_through_the_split_and_reads_its_angle():
+    from twin.kinematics import bend_from_plane_angles
+
+    gains = {"xz": 1.5, "yz": 0.5}  # different per plane so the wrong plane would be found
+    a = math.exp(-TS / 2.0)
+    seen = []
+
+    def make():
+        x = np.zeros(4)
+
+        def step4(duty):
+            nonlocal x
+            seen.append(duty.copy())
+            x = a * x + (1 - a) * duty
+            th, ph = bend_from_plane_angles(
+                gains["xz"] * (x[0] - x[1]), gains["yz"] * (x[2] - x[3])
+            )
+            return TipMeasurement(t_s=0.0, valid=True, theta_rad=float(th), phi_rad=float(ph))
+
+        return step4
+
+    for plane, idx in (("xz", 0), ("yz", 2)):
+        seen.clear()
+        model = identify_fopdt(plane_plant(make, plane), step_command=-0.4, duration_s=30.0)
+        assert model.gain == pytest.approx(gains[plane], rel=0.01)
+        assert model.time_constant_s == pytest.approx(2.0, rel=0.02)
+        d = np.array(seen)
+        assert np.all(d[:, idx + 1] == 0.4) and np.all(np.delete(d, idx + 1, axis=1) == 0)
 
 
 def test_identify_fopdt_rejects_a_plant_that_does_not_move():
