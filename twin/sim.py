@@ -38,6 +38,9 @@ from twin.thermal import TwoLagThermal
 __all__ = ["Twin", "TwinState", "install_prestrain", "scattered_neurons", "MAX_CURRENT_A"]
 
 MAX_CURRENT_A = 0.4
+STRESS_TOLERANCE_PA = 2e6
+"""Predictor-corrector mismatch above which the HRNN update is solved implicitly [Pa]."""
+BISECTION_STEPS = 24
 """Largest constant current accepted [A] (the thesis drives 0.20-0.32 A)."""
 
 
@@ -187,21 +190,58 @@ class Twin:
             self.thermal.step(self._current_squared, dt_s)
         temperature = self.thermal.temperature_k
         strain = self.strain()
-        c, x = self.hrnn.linearisation()
-        sigma = np.maximum((strain - x) / c, 0.0)
         previous = self._temperature_hrnn_k
-        n_sub = max(
-            1,
-            math.ceil(
-                float(np.max(np.abs(temperature - previous)))
-                / self.params.loop.max_temperature_step_k
-            ),
-        )
+        step_k = self.params.loop.max_temperature_step_k
+        d_temperature = float(np.max(np.abs(temperature - previous)))
+        c, x = self.hrnn.linearisation()
+        d_stress = float(np.max(np.abs(np.maximum((strain - x) / c, 0.0) - self.stress_pa)))
+        if d_temperature < step_k and d_stress < STRESS_TOLERANCE_PA:
+            # Inputs unchanged: hold the network. Updating the sigmoid neurons again at the same
+            # input moves their state on (3.12 is a relay only in the limit chi -> inf), so the
+            # result would depend on the update rate; the PCB scheme updates per input change too.
+            self._apply_coupling()
+            return
+        n_sub = max(1, math.ceil(d_temperature / step_k))
         for k in range(1, n_sub + 1):
-            self.hrnn.update(sigma, previous + (temperature - previous) * (k / n_sub))
+            sigma = self._implicit_update(strain, previous + (temperature - previous) * (k / n_sub))
         self._temperature_hrnn_k = temperature.copy()
         self.stress_pa = sigma
         self._apply_coupling()
+
+    def _implicit_update(self, strain: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
+        """One HRNN update whose stress is consistent with the strain it produces.
+
+        Predictor: the stress of the present linearisation. If the updated network gives a stress
+        more than ``STRESS_TOLERANCE_PA`` away (the wire is nearly strain-controlled, e.g. all four
+        tendons heated against the axially rigid tube), the explicit sigma(k-1) loop would chatter
+        between martensite and austenite (equations.md 2); the update is then redone from the same
+        state with the stress found by bisection on r(sigma) = sigma - (eps - X(sigma)) / C(sigma),
+        which increases with sigma.
+        """
+        hrnn = self.hrnn
+        c, x = hrnn.linearisation()
+        sigma0 = np.maximum((strain - x) / c, 0.0)
+        before = hrnn.state
+        hrnn.update(sigma0, temperature_k)
+        c, x = hrnn.linearisation()
+        sigma1 = np.maximum((strain - x) / c, 0.0)
+        bad = np.abs(sigma1 - sigma0) > STRESS_TOLERANCE_PA
+        if not np.any(bad):
+            return sigma0
+        lo = np.where(bad, 0.0, sigma0)
+        hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
+        for _ in range(BISECTION_STEPS):
+            mid = 0.5 * (lo + hi)
+            hrnn.set_state(before)
+            hrnn.update(mid, temperature_k)
+            c, x = hrnn.linearisation()
+            high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
+            hi = np.where(bad & high, mid, hi)
+            lo = np.where(bad & ~high, mid, lo)
+        sigma = 0.5 * (lo + hi)
+        hrnn.set_state(before)
+        hrnn.update(sigma, temperature_k)
+        return sigma
 
     def _apply_coupling(self) -> None:
         c, x = self.hrnn.linearisation()
@@ -219,7 +259,7 @@ class Twin:
         d = np.asarray(duty, dtype=float)
         if d.shape != (4,):
             raise InvalidInput(f"duty: shape {d.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
-        for name, v in zip(TENDON_NAMES, d, strict=True):
+        for name, v in zip(TENDON_NAMES, d.tolist(), strict=True):
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise InvalidInput(f"duty of tendon {name} = {v!r}: must be in [0, 1]")
         return d
@@ -228,7 +268,7 @@ class Twin:
         c = np.asarray(current, dtype=float)
         if c.shape != (4,):
             raise InvalidInput(f"current: shape {c.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
-        for name, v in zip(TENDON_NAMES, c, strict=True):
+        for name, v in zip(TENDON_NAMES, c.tolist(), strict=True):
             if not (math.isfinite(v) and 0.0 <= v <= MAX_CURRENT_A):
                 raise InvalidInput(
                     f"current of tendon {name} = {v!r} A: must be in [0, {MAX_CURRENT_A}] A"
