@@ -82,7 +82,9 @@ def test_hinge_stiffness_is_ei_over_segment_and_damping_proportional():
     m = compile_scene(PARAMS)
     ei = PARAMS.tube.bending_stiffness_nm2
     np.testing.assert_allclose(m.jnt_stiffness, ei / (L / PARAMS.sim.n_segments))
-    np.testing.assert_allclose(m.dof_damping, PARAMS.sim.damping_time_constant_s * ei / lay.segment_m)
+    np.testing.assert_allclose(
+        m.dof_damping, PARAMS.sim.damping_time_constant_s * ei / lay.segment_m
+    )
     assert sum(lay.link_lengths_m) == pytest.approx(L)
     assert lay.link_lengths_m[0] == pytest.approx(lay.segment_m / 2)
 

@@ -144,7 +144,7 @@ def test_steady_bend_agrees_with_quasi_static_pcb_scheme(material, active, passi
     for h, i in ((pair.plus, active), (pair.minus, passive)):
         h.set_state(ThreePhaseState(st.f_m[i], st.f_a[i], st.sigma_neuron_pa[i]))
     pair.solution = pair._solve()
-    ramp_s, n = 80.0, int(80.0 / tw.control_period_s)
+    n = int(80.0 / tw.control_period_s)  # 80 s ramps up and down
     theta_twin, theta_pcb = [], []
     for k in range(2 * n + int(40 / tw.control_period_s)):
         u = min(k / n, max(0.0, 2.0 - k / n)) * 0.95
@@ -154,8 +154,8 @@ def test_steady_bend_agrees_with_quasi_static_pcb_scheme(material, active, passi
         if k % 25 == 0:
             temps = tw.thermal.temperature_k
             sol = pair.advance(float(temps[active]), float(temps[passive]))
-            theta_xz, theta_yz = (
-                np.array(tw.bend()[0]) * np.array([math.sin(tw.bend()[1]), math.cos(tw.bend()[1])])
+            theta_xz, theta_yz = np.array(tw.bend()[0]) * np.array(
+                [math.sin(tw.bend()[1]), math.cos(tw.bend()[1])]
             )
             theta_twin.append(theta_xz if plane_sign == "xz" else theta_yz)
             theta_pcb.append(sol.theta_rad)

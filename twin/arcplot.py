@@ -36,7 +36,10 @@ def _plot(results: list[ArcResult], params: TwinParams, path: Path) -> None:
             )
             ax.plot(pts[:, lateral] * 1e3, pts[:, 2] * 1e3, color="0.6", lw=1)
             ax.plot(
-                r.tip_m[lateral] * 1e3, r.tip_m[2] * 1e3, "o", ms=5,
+                r.tip_m[lateral] * 1e3,
+                r.tip_m[2] * 1e3,
+                "o",
+                ms=5,
                 label=f"{r.tendon} {r.theta_target_deg:.0f} deg: {r.tip_error_percent_l:.3f} %L",
             )
         ax.set_title(f"{plane} plane: MuJoCo tip (dots) vs analytic arc (lines)")

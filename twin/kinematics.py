@@ -81,9 +81,7 @@ def tip_to_bend(
     return theta, phi
 
 
-def tendon_length_changes(
-    theta: ArrayLike, phi: ArrayLike, offset_m: float
-) -> NDArray[np.float64]:
+def tendon_length_changes(theta: ArrayLike, phi: ArrayLike, offset_m: float) -> NDArray[np.float64]:
     """Length changes [m] of (xz+, xz-, yz+, yz-) (thesis 2.23-2.31).
 
     dl_xz+ = -a theta sin phi = -dl_xz-, dl_yz+ = -a theta cos phi = -dl_yz-.

@@ -323,9 +323,7 @@ class SmaParams(_Section):
         8.492e-7, "ohm m", 0.0, 1e-3, "Table 2.1: lambda_A", lo_open=True
     )
     youngs_modulus_austenite_pa: float = _p(70e9, "Pa", 0.0, 1e12, "Table 2.1: E_A", lo_open=True)
-    youngs_modulus_martensite_pa: float = _p(
-        30e9, "Pa", 0.0, 1e12, "Table 2.1: E_M", lo_open=True
-    )
+    youngs_modulus_martensite_pa: float = _p(30e9, "Pa", 0.0, 1e12, "Table 2.1: E_M", lo_open=True)
     transformation_strain: float = _p(0.053, "1", 0.0, 0.2, "Table 2.1: eps_T", lo_open=True)
     relaxation_time_s: float = _p(0.01, "s", 0.0, 10.0, "Table 2.1: tau (MAS)", lo_open=True)
     sigma_m_at_85c_pa: float = _p(190e6, "Pa", 0.0, 2e9, "section 2.5: sigma_M(85 C)")
@@ -335,7 +333,11 @@ class SmaParams(_Section):
         1.57e8, "J/m^3", 0.0, 1e10, "Dynalloy: 5.78 cal/g x 6500 kg/m^3 (equations.md 1.2)"
     )
     layer_volume_m3: float = _p(
-        5e-23, "m^3", 0.0, 1.0, "MAS codes (equations.md 0: Table 2.1 value unphysical)",
+        5e-23,
+        "m^3",
+        0.0,
+        1.0,
+        "MAS codes (equations.md 0: Table 2.1 value unphysical)",
         lo_open=True,
     )
 
@@ -449,9 +451,7 @@ class SimParams(_Section):
     section_name = "sim"
     n_segments: int = _p(20, "1", 2, 200, "docs/decisions.md: accuracy/speed table")
     timestep_s: float = _p(1e-3, "s", 0.0, 0.02, "mujoco-modeling.md 3b", lo_open=True)
-    integrator: str = field(
-        default="discrete", metadata={"choices": INTEGRATORS, "unit": ""}
-    )
+    integrator: str = field(default="discrete", metadata={"choices": INTEGRATORS, "unit": ""})
     damping_time_constant_s: float = _p(
         0.01, "s", 0.0, 1.0, "stiffness-proportional damping b = tau k (zeta_1 ~ 0.5)"
     )
@@ -465,7 +465,9 @@ class LoopParams(_Section):
     """The SMA plugin loop: rates and the seeded manufacturing scatter of the four tendons."""
 
     section_name = "loop"
-    control_period_s: float = _p(0.02, "s", 0.0, 1.0, "thesis section 4.5: Ts = 0.02 s", lo_open=True)
+    control_period_s: float = _p(
+        0.02, "s", 0.0, 1.0, "thesis section 4.5: Ts = 0.02 s", lo_open=True
+    )
     hrnn_update_steps: int = _p(
         5, "1", 1, 100, "docs/decisions.md: results unchanged up to this many physics steps"
     )
@@ -499,9 +501,7 @@ class TwinParams(_Section):
     @property
     def tube_tendon_stiffness_pa(self) -> float:
         """K_tube = E I / (a^2 A) [Pa] (2.42), 10.9 GPa."""
-        return self.tube.bending_stiffness_nm2 / (
-            self.tendon.offset_m**2 * self.tendon.area_m2
-        )
+        return self.tube.bending_stiffness_nm2 / (self.tendon.offset_m**2 * self.tendon.area_m2)
 
 
 def load_params(path: str | Path | None = None) -> TwinParams:

@@ -15,15 +15,11 @@ from twin.errors import PhysicsError
 __all__ = ["step", "check_state", "flush_subnormal_velocities"]
 
 _WARNING_NAMES = {
-    int(w.value): name
-    for name, w in mujoco.mjtWarning.__members__.items()
-    if name != "mjNWARNING"
+    int(w.value): name for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"
 }
 
 
-def check_state(
-    model: mujoco.MjModel, data: mujoco.MjData, since_s: float | None = None
-) -> None:
+def check_state(model: mujoco.MjModel, data: mujoco.MjData, since_s: float | None = None) -> None:
     """Raise :class:`PhysicsError` if MuJoCo warned or the state is not finite.
 
     MuJoCo resets the state (and its clock) after a bad-state warning, so the time of the trouble

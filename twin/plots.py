@@ -45,8 +45,13 @@ def plot_run(log: dict[str, np.ndarray], out_dir: Path, title: str) -> list[Path
 
     fig, axes = plt.subplots(2, 2, figsize=(9, 7))
     for ax, (i, name) in zip(axes.flat, enumerate(TENDON_NAMES), strict=True):
-        sc = ax.scatter(log["strain"][:, i] * 100, log["stress_pa"][:, i] / 1e6,
-                        c=log["temperature_c"][:, i], s=2, cmap="plasma")
+        sc = ax.scatter(
+            log["strain"][:, i] * 100,
+            log["stress_pa"][:, i] / 1e6,
+            c=log["temperature_c"][:, i],
+            s=2,
+            cmap="plasma",
+        )
         ax.set_title(f"{name}")
         ax.set_xlabel("strain [%]")
         ax.set_ylabel("stress [MPa]")

@@ -29,7 +29,11 @@ __all__ = ["run_open_loop", "versions", "sigterm_as_interrupt"]
 
 
 def versions() -> dict[str, str]:
-    return {"catheter_twin": twin.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
+    return {
+        "catheter_twin": twin.__version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+    }
 
 
 @contextmanager

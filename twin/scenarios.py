@@ -62,7 +62,9 @@ def pulse_scenario(name: str, current_a: float, duration_s: float | None = None)
         raise UnknownName(f"unknown pulse scenario {name!r}")
     lo, hi = allowed
     if not (math.isfinite(current_a) and lo - 1e-12 <= current_a <= hi + 1e-12):
-        raise InvalidInput(f"{name}: --current {current_a!r} A outside the thesis range {lo}-{hi} A")
+        raise InvalidInput(
+            f"{name}: --current {current_a!r} A outside the thesis range {lo}-{hi} A"
+        )
     duration = default_duration if duration_s is None else duration_s
     if not (math.isfinite(duration) and duration > 0):
         raise InvalidInput(f"--duration {duration_s!r}: must be a positive number of seconds")
@@ -96,7 +98,8 @@ def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
         raise InvalidInput(f"cannot read input file {path}: {exc.strerror}") from exc
     if not rows or [c.strip() for c in rows[0]] != expected:
         raise InvalidInput(f"{path}:1: header must be {', '.join(expected)}")
-    times, duties = [], []
+    times: list[float] = []
+    duties: list[list[float]] = []
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
@@ -124,7 +127,9 @@ def open_loop_scenario(path: Path, duration_s: float | None = None) -> Scenario:
     times, duties = read_duty_csv(path)
     duration = float(times[-1]) if duration_s is None else duration_s
     if not (math.isfinite(duration) and duration > 0):
-        raise InvalidInput(f"duration {duration!r} s: must be positive (last row time or --duration)")
+        raise InvalidInput(
+            f"duration {duration!r} s: must be positive (last row time or --duration)"
+        )
 
     def input_at(t: float) -> np.ndarray:
         i = int(np.searchsorted(times, t, side="right")) - 1

@@ -142,7 +142,9 @@ class Twin:
         self._area_m2 = params.tendon.area_m2
         self._substeps = max(1, round(params.loop.control_period_s / params.sim.timestep_s))
         self._hrnn_every = (
-            1 if params.loop.coupling == "motor" else min(params.loop.hrnn_update_steps, self._substeps)
+            1
+            if params.loop.coupling == "motor"
+            else min(params.loop.hrnn_update_steps, self._substeps)
         )
         mujoco.mj_forward(self.model, self.data)
         self._straight_length_m = self.data.ten_length.copy()
@@ -275,9 +277,7 @@ class Twin:
                 )
         return c
 
-    def step(
-        self, duty: np.ndarray | None = None, *, current_a: np.ndarray | None = None
-    ) -> None:
+    def step(self, duty: np.ndarray | None = None, *, current_a: np.ndarray | None = None) -> None:
         """Advance one control period with a PWM duty [0, 1] or constant currents [A] per tendon.
 
         PWM gives a mean i^2 = u i_max^2 (thesis 4.5/4.6); the thermal model sees the mean, as the

@@ -27,8 +27,10 @@ BEND_PHI_RAD = {"xz+": math.pi / 2, "xz-": -math.pi / 2, "yz+": 0.0, "yz-": math
 
 def tension_for_angle(params: TwinParams, theta_rad: float) -> float:
     """The tendon tension [N] that bends the tube to ``theta_rad``: P = theta E I / (a L) (2.8)."""
-    return theta_rad * params.tube.bending_stiffness_nm2 / (
-        params.tendon.offset_m * params.tube.length_m
+    return (
+        theta_rad
+        * params.tube.bending_stiffness_nm2
+        / (params.tendon.offset_m * params.tube.length_m)
     )
 
 
@@ -48,8 +50,10 @@ def settle(
         check_state(model, data)
         if np.max(np.abs(data.qvel)) < tol_rad_s:
             return
-    raise PhysicsError(f"chain did not settle within {max_time_s} s (|qvel| = "
-                       f"{np.max(np.abs(data.qvel)):.3g} rad/s)")
+    raise PhysicsError(
+        f"chain did not settle within {max_time_s} s (|qvel| = "
+        f"{np.max(np.abs(data.qvel)):.3g} rad/s)"
+    )
 
 
 @dataclass(frozen=True)

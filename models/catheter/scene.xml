@@ -15,7 +15,9 @@
 
   <worldbody>
     <geom name="backdrop_cam_xz" size="0.5 0.5 0.001" pos="0 0.149974 0.057188" quat="0.713704 0.700447 0 0" type="box" contype="0" conaffinity="0" material="backdrop_white"/>
+    <geom name="id_mark_cam_xz" size="0.003 0.003 0.0005" pos="0.143772 0.150495 0.165026" quat="0.713704 0.700447 0 0" type="box" contype="0" conaffinity="0" material="clamp_black"/>
     <geom name="backdrop_cam_yz" size="0.5 0.5 0.001" pos="-0.149974 0 0.057188" quat="0.504665 0.495291 0.495291 0.504665" type="box" contype="0" conaffinity="0" material="backdrop_white"/>
+    <geom name="id_mark_cam_yz" size="0.003 0.003 0.0005" pos="-0.150495 -0.143772 0.165026" quat="0.504665 0.495291 0.495291 0.504665" type="box" contype="0" conaffinity="0" material="clamp_black"/>
     <geom name="base_clamp" size="0.004 0.005" pos="0 0 -0.005" type="cylinder" contype="0" conaffinity="0" material="clamp_black"/>
     <camera name="cam_xz" quat="0.713704 0.700447 0 0" resolution="640 480" pos="0 -0.32 0.066" fovy="32"/>
     <camera name="cam_yz" quat="0.504665 0.495291 0.495291 0.504665" resolution="640 480" pos="0.32 0 0.066" fovy="32"/>
