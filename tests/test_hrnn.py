@@ -493,3 +493,13 @@ def test_load_corrupt_member_raises(saved, tmp_path):
 def test_save_rejects_reserved_metadata(tmp_path):
     with pytest.raises(InvalidInput, match="reserved"):
         save_hrnn(tmp_path / "a.npz", ThreePhaseNeurons.equivalent(), {"schema_version": 9})
+
+
+def test_every_public_name_of_twin_sma_imports():
+    import twin.sma
+    import twin.sma.hrnn
+    import twin.sma.pcb
+
+    for mod in (twin.sma, twin.sma.hrnn, twin.sma.pcb):
+        for name in mod.__all__:
+            assert getattr(mod, name) is not None, f"{mod.__name__}.{name}"

@@ -285,6 +285,23 @@ def test_state_copy_replays_identically():
     assert again == first
 
 
+def test_install_states_equals_reset_with_the_same_states():
+    nz = material_200(4)
+    ref = AntagonisticPair(nz, nz, GEOM)
+    ref.reset(C0 + 24, C0 + 24)
+    t = C0 + np.array([24.0, 40.0, 60.0])
+    a = simulate_cycle(nz, nz, t, np.full(3, C0 + 24), GEOM)
+    b = simulate_cycle(
+        nz, nz, t, np.full(3, C0 + 24), GEOM, initial_states=(ref.plus.state, ref.minus.state)
+    )
+    np.testing.assert_array_equal(a, b)
+    ref.plus.reset(C0 + 24, state="detwinned")  # a different installation changes the answer
+    c = simulate_cycle(
+        nz, nz, t, np.full(3, C0 + 24), GEOM, initial_states=(ref.plus.state, ref.minus.state)
+    )
+    assert abs(c[-1] - a[-1]) > 1e-3
+
+
 def test_bad_inputs_are_refused():
     nz = ThreePhaseNeurons.equivalent()
     with pytest.raises(InvalidInput, match="shapes"):

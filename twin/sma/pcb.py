@@ -344,6 +344,21 @@ class AntagonisticPair:
         self.solution = self._solve()
         return self.solution
 
+    def install_states(
+        self,
+        plus: ThreePhaseState,
+        minus: ThreePhaseState,
+        temperature_plus_k: float,
+        temperature_minus_k: float,
+    ) -> PairSolution:
+        """Start from given neuron states (e.g. the MuJoCo loop's installed tendons) and solve."""
+        self.plus.set_state(plus)
+        self.minus.set_state(minus)
+        self.temperature_plus_k = float(temperature_plus_k)
+        self.temperature_minus_k = float(temperature_minus_k)
+        self.solution = self._solve()
+        return self.solution
+
     @property
     def state(self) -> PairState:
         return PairState(
@@ -461,12 +476,14 @@ def simulate_pair(
     representation: Representation = "series",
     max_temperature_step_k: float = DEFAULT_MAX_TEMPERATURE_STEP_K,
     initial: Literal["prestrained", "detwinned"] = "prestrained",
+    initial_states: tuple[ThreePhaseState, ThreePhaseState] | None = None,
 ) -> PairTrajectory:
     """Quasi-static response of the pair to two temperature histories [K].
 
     The tendons are installed at the first sample's temperatures (:meth:`AntagonisticPair.reset`);
     each later sample is reached with :meth:`AntagonisticPair.advance` (sub-steps of at most
-    ``max_temperature_step_k``). Sample 0 is the installed state.
+    ``max_temperature_step_k``). Sample 0 is the installed state. ``initial_states`` (xz+, xz-)
+    replaces the installation by given neuron states (:meth:`AntagonisticPair.install_states`).
     """
     tp = np.asarray(temperatures_plus_k, dtype=float).ravel()
     tm = np.asarray(temperatures_minus_k, dtype=float).ravel()
@@ -483,7 +500,10 @@ def simulate_pair(
         representation=representation,
         max_temperature_step_k=max_temperature_step_k,
     )
-    sols = [pair.reset(float(tp[0]), float(tm[0]), initial=initial)]
+    if initial_states is None:
+        sols = [pair.reset(float(tp[0]), float(tm[0]), initial=initial)]
+    else:
+        sols = [pair.install_states(*initial_states, float(tp[0]), float(tm[0]))]
     for a, b in zip(tp[1:], tm[1:], strict=True):
         sols.append(pair.advance(float(a), float(b)))
     return PairTrajectory(
