@@ -7,6 +7,7 @@ import stat
 
 import numpy as np
 import pytest
+from test_sim import small_material
 
 from twin.cli import main
 from twin.errors import InvalidInput, UnknownName
@@ -14,8 +15,6 @@ from twin.params import TwinParams
 from twin.record import LOG_COLUMNS, RunRecorder, check_writable, read_log
 from twin.runner import run_open_loop
 from twin.scenarios import get_scenario, pulse_metrics, read_duty_csv
-
-from test_sim import small_material
 
 
 def write_csv(path, rows, header="t_s,xz+,xz-,yz+,yz-"):
@@ -113,9 +112,10 @@ def test_pulse_metrics_on_an_analytic_first_order_rise():
     t = np.arange(0, 200, 0.02)
     on = t < 100
     tau = 5.0
-    rise = np.where(on, 1 - np.exp(-t / tau), np.exp(-(t - 100) / tau) * (1 - math.exp(-20)))
+    rise = np.where(on, 1 - np.exp(-t / tau), np.exp(-(t - 100) / tau))
+    theta = np.where(on, 60 * rise, 10 + 50 * rise)  # cools to a 10 deg residual
     temperature = np.column_stack([297 + 50 * rise] * 4)
-    m = pulse_metrics(t, 60 * rise + 10 * ~on, temperature, period_s=200.0)
+    m = pulse_metrics(t, theta, temperature, period_s=200.0)
     assert m["heating_time_constant_s"] == pytest.approx(tau * 1.0, rel=0.01)
     assert m["temperature_time_constant_s"] == pytest.approx(tau, rel=0.01)
     assert m["peak_bend_deg"] == pytest.approx(60, rel=1e-3)
