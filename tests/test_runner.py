@@ -1,7 +1,6 @@
 """Run folders: scenarios, the HDF5 log, summary.json, interrupted runs, bad input."""
 
 import json
-import math
 import os
 import stat
 
