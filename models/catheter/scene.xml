@@ -14,15 +14,15 @@
   </asset>
 
   <worldbody>
-    <geom name="backdrop_cam_xz" size="0.5 0.5 0.001" pos="0 0.149974 0.057188" quat="0.713704 0.700447 0 0" type="box" contype="0" conaffinity="0" material="backdrop_white"/>
-    <geom name="id_mark_cam_xz" size="0.003 0.003 0.0005" pos="0.143772 0.150495 0.165026" quat="0.713704 0.700447 0 0" type="box" contype="0" conaffinity="0" material="clamp_black"/>
-    <geom name="backdrop_cam_yz" size="0.5 0.5 0.001" pos="-0.149974 0 0.057188" quat="0.504665 0.495291 0.495291 0.504665" type="box" contype="0" conaffinity="0" material="backdrop_white"/>
-    <geom name="id_mark_cam_yz" size="0.003 0.003 0.0005" pos="-0.150495 -0.143772 0.165026" quat="0.504665 0.495291 0.495291 0.504665" type="box" contype="0" conaffinity="0" material="clamp_black"/>
+    <geom name="backdrop_cam_xz" size="0.5 0.5 0.001" pos="0 0.129901 -0.00500571" quat="0.866036 0.499981 0 0" type="box" contype="0" conaffinity="0" material="backdrop_white"/>
+    <geom name="id_mark_cam_xz" size="0.003 0.003 0.0005" pos="0.115736 0.172006 0.0709151" quat="0.866036 0.499981 0 0" type="box" contype="0" conaffinity="0" material="clamp_black"/>
+    <geom name="backdrop_cam_yz" size="0.5 0.5 0.001" pos="-0.129901 0 -0.00500571" quat="0.61238 0.35354 0.35354 0.61238" type="box" contype="0" conaffinity="0" material="backdrop_white"/>
+    <geom name="id_mark_cam_yz" size="0.003 0.003 0.0005" pos="-0.172006 -0.115736 0.0709151" quat="0.61238 0.35354 0.35354 0.61238" type="box" contype="0" conaffinity="0" material="clamp_black"/>
     <geom name="base_clamp" size="0.004 0.005" pos="0 0 -0.005" type="cylinder" contype="0" conaffinity="0" material="clamp_black"/>
-    <camera name="cam_xz" quat="0.713704 0.700447 0 0" resolution="640 480" pos="0 -0.32 0.066" fovy="32"/>
-    <camera name="cam_yz" quat="0.504665 0.495291 0.495291 0.504665" resolution="640 480" pos="0.32 0 0.066" fovy="32"/>
-    <light name="light_cam_xz" castshadow="false" pos="0 -0.32 0.066" dir="0 0.999824 -0.0187467" diffuse="0.45 0.45 0.45" specular="0 0 0" type="directional"/>
-    <light name="light_cam_yz" castshadow="false" pos="0.32 0 0.066" dir="-0.999824 0 -0.0187467" diffuse="0.45 0.45 0.45" specular="0 0 0" type="directional"/>
+    <camera name="cam_xz" quat="0.866036 0.499981 0 0" resolution="640 480" pos="0 -0.2771 0.23" fovy="26"/>
+    <camera name="cam_yz" quat="0.61238 0.35354 0.35354 0.61238" resolution="640 480" pos="0.2771 0 0.23" fovy="26"/>
+    <light name="light_cam_xz" castshadow="false" pos="0 -0.2771 0.23" dir="0 0.866003 -0.500038" diffuse="0.45 0.45 0.45" specular="0 0 0" type="directional"/>
+    <light name="light_cam_yz" castshadow="false" pos="0.2771 0 0.23" dir="-0.866003 0 -0.500038" diffuse="0.45 0.45 0.45" specular="0 0 0" type="directional"/>
     <light name="light_top" castshadow="false" pos="0 0 0.5" diffuse="0.2 0.2 0.2" specular="0 0 0" type="directional"/>
   </worldbody>
 </mujoco>
