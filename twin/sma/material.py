@@ -1,0 +1,393 @@
+"""Tendon materials: named HRNN files, and the calibration of the measured wire to the thesis wire.
+
+Two files live in ``models/materials/`` (README there; packaged copies in ``twin/data/materials``):
+
+* ``flexinol.npz``: the raw fit of a three-phase, stress-based HRNN to the three measured Flexinol
+  isobaric curves (``models/materials/data``).
+* ``flexinol_thesis.npz`` (the default): the same network mapped by :func:`calibrate` so that its
+  reverse transformation follows the thesis' sigma_M(85 C) = 190 MPa, sigma_M(95 C) = 225 MPa
+  (section 2.5). The measured wire transforms 10-20 K higher and its thresholds move about twice
+  as fast with stress (~8 MPa/K) as the thesis' 3.5 MPa/K.
+
+The calibration (:class:`Calibration`) keeps each neuron's temperature hysteresis Delta sigma /
+a_f and the neurons' spread in temperature at the pivot stress, and changes only how the
+thresholds move with stress: a_f -> k a_f, Delta sigma -> k Delta sigma, and T_f moved so that the
+neuron's forward threshold at the pivot stress lies ``temperature_offset_k`` lower than before.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.errors import InvalidInput, InvalidParameter, UnknownName
+from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons, load_hrnn
+
+__all__ = [
+    "DEFAULT_MATERIAL",
+    "MATERIALS_ENV",
+    "Calibration",
+    "ThesisTargets",
+    "calibrate",
+    "fit_calibration",
+    "isobaric_cycle",
+    "transformation_temperatures",
+    "material_dirs",
+    "material_names",
+    "resolve_material",
+    "load_material",
+    "load_material_with_metadata",
+]
+
+DEFAULT_MATERIAL = "flexinol_thesis"
+"""Name of the default tendon material (the calibrated Flexinol fit)."""
+
+MATERIALS_ENV = "CATHETER_TWIN_MATERIALS"
+"""Environment variable naming an extra folder searched first for material files."""
+
+_KELVIN = 273.15
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------
+
+
+def material_dirs() -> list[Path]:
+    """Folders searched for ``<name>.npz``, in order: ``$CATHETER_TWIN_MATERIALS`` (if set), the
+    source tree's ``models/materials``, the packaged ``twin/data/materials``."""
+    here = Path(__file__).resolve()
+    dirs = []
+    env = os.environ.get(MATERIALS_ENV)
+    if env:
+        dirs.append(Path(env))
+    dirs.append(here.parents[2] / "models" / "materials")
+    dirs.append(here.parents[1] / "data" / "materials")
+    return dirs
+
+
+def material_names() -> list[str]:
+    """Names of the material files that can be loaded by name."""
+    names: set[str] = set()
+    for d in material_dirs():
+        if d.is_dir():
+            names.update(p.stem for p in d.glob("*.npz"))
+    return sorted(names)
+
+
+def resolve_material(name_or_path: str | Path = DEFAULT_MATERIAL) -> Path:
+    """The file of a material: an existing path as given, else ``<name>.npz`` in
+    :func:`material_dirs`.
+
+    Raises:
+        UnknownName: no such file or name; the message lists the known names.
+    """
+    p = Path(name_or_path)
+    if p.suffix == ".npz" or p.parent != Path("."):
+        if p.is_file():
+            return p
+        raise UnknownName(f"material file {str(p)!r} not found")
+    for d in material_dirs():
+        cand = d / f"{p.name}.npz"
+        if cand.is_file():
+            return cand
+    raise UnknownName(
+        f"unknown material {str(name_or_path)!r}; expected a .npz path or one of "
+        f"{', '.join(material_names()) or '(none found)'}"
+    )
+
+
+def load_material_with_metadata(
+    name_or_path: str | Path = DEFAULT_MATERIAL,
+) -> tuple[ThreePhaseNeurons, dict[str, Any]]:
+    """Load a material by name (``flexinol_thesis``, ``flexinol``) or path, with its metadata
+    (provenance, fit errors, calibration). Raises :class:`UnknownName` or
+    :class:`~twin.errors.DataFileError`."""
+    return load_hrnn(resolve_material(name_or_path))
+
+
+def load_material(name_or_path: str | Path = DEFAULT_MATERIAL) -> ThreePhaseNeurons:
+    """Load a material's neurons by name or path (default: the calibrated thesis tendon)."""
+    return load_material_with_metadata(name_or_path)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# Isobaric characteristics
+# --------------------------------------------------------------------------------------------
+
+
+def isobaric_cycle(
+    neurons: ThreePhaseNeurons,
+    stress_pa: float,
+    *,
+    low_k: float = 293.15,
+    high_k: float = 423.15,
+    step_k: float = 0.1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cool from austenite at ``high_k`` to ``low_k`` and heat back, at constant stress.
+
+    Returns:
+        ``(temperature_k, detwinned_fraction, strain)`` of the heating branch followed by nothing
+        else: temperatures from ``low_k`` to ``high_k``; the detwinned fraction is the w^2-weighted
+        x_M+ including fixed neurons; the strain is the series output (3.23). Also the cooling
+        branch is available as the second half when ``both`` is needed: see
+        :func:`transformation_temperatures`.
+    """
+    if neurons.batch_shape != ():
+        raise InvalidInput(f"isobaric_cycle: one network expected, got {neurons.shape}")
+    net = ThreePhaseHRNN(neurons, "series")
+    net.reset(low_k, stress_pa, state="cooled", cooling_start_k=high_k, cooling_step_k=step_k)
+    n = max(1, math.ceil((high_k - low_k) / step_k))
+    temps = low_k + (high_k - low_k) * np.arange(n + 1) / n
+    frac = np.empty(n + 1)
+    strain = np.empty(n + 1)
+    for i, t in enumerate(temps):
+        net.update(stress_pa, t)
+        frac[i] = float(net.mean_fractions()[0])
+        strain[i] = float(net.strain(stress_pa))
+    return temps, frac, strain
+
+
+def _cooling_curve(
+    neurons: ThreePhaseNeurons, stress_pa: float, low_k: float, high_k: float, step_k: float
+) -> tuple[np.ndarray, np.ndarray]:
+    net = ThreePhaseHRNN(neurons, "series")
+    net.reset(high_k, stress_pa, state="austenite")
+    n = max(1, math.ceil((high_k - low_k) / step_k))
+    temps = high_k + (low_k - high_k) * np.arange(n + 1) / n
+    frac = np.empty(n + 1)
+    for i, t in enumerate(temps):
+        net.update(stress_pa, t)
+        frac[i] = float(net.mean_fractions()[0])
+    return temps, frac
+
+
+def _crossing(temps: np.ndarray, frac: np.ndarray, level: float) -> float:
+    """First temperature along the branch where ``frac`` crosses ``level`` (linear interp.)."""
+    above = frac >= level
+    idx = np.flatnonzero(above[:-1] != above[1:])
+    if idx.size == 0:
+        return math.nan
+    i = int(idx[0])
+    f0, f1 = frac[i], frac[i + 1]
+    lam = 0.5 if f1 == f0 else (level - f0) / (f1 - f0)
+    return float(temps[i] + lam * (temps[i + 1] - temps[i]))
+
+
+def transformation_temperatures(
+    neurons: ThreePhaseNeurons,
+    stress_pa: float,
+    recovered: Sequence[float] = (0.05, 0.5, 0.95),
+    *,
+    low_k: float = 293.15,
+    high_k: float = 423.15,
+    step_k: float = 0.1,
+) -> dict[str, dict[float, float]]:
+    """Temperatures [K] at which a given fraction of the detwinned strain is recovered on heating
+    (reverse, M+ -> A) and has formed again on cooling (forward), at constant stress.
+
+    The fraction refers to the detwinned fraction at ``low_k`` after cooling under the stress.
+    NaN where the branch does not reach the level inside [low_k, high_k].
+    """
+    t_h, f_h, _ = isobaric_cycle(neurons, stress_pa, low_k=low_k, high_k=high_k, step_k=step_k)
+    t_c, f_c = _cooling_curve(neurons, stress_pa, low_k, high_k, step_k)
+    full = max(float(f_h[0]), 1e-12)
+    heat = {q: _crossing(t_h, 1.0 - f_h / full, q) for q in recovered}
+    # on cooling, "recovered q" is reached when the formed fraction drops to 1 - q from above
+    cool = {q: _crossing(t_c[::-1], 1.0 - f_c[::-1] / full, q) for q in recovered}
+    return {"heating": heat, "cooling": cool}
+
+
+# --------------------------------------------------------------------------------------------
+# Calibration to the thesis wire
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Map from the measured wire to the thesis wire (applied by :func:`calibrate`).
+
+    Attributes:
+        temperature_offset_k: How much lower each neuron's forward threshold lies at the pivot
+            stress after calibration [K].
+        slope_pa_k: a_f of every neuron after calibration [Pa/K] (the thesis: 3.5 MPa/K; the
+            measured neurons have 3-20 MPa/K, ~8 on average). Each neuron keeps its temperature
+            hysteresis Delta sigma / a_f.
+        pivot_stress_pa: Stress at which the neurons' spread in temperature is kept [Pa].
+        margin_pa: Loop margin m [Pa]: after calibration sigma_M+/- >= m and
+            Delta sigma - sigma_M+/- >= m (Delta sigma widened to 2 m where needed), see
+            :data:`twin.sma.fit.LOOP_MARGIN` (25 / chi_m = 25 MPa at chi_m = 1e-6 /Pa).
+        min_reverse_temperature_k: Lowest temperature at which any neuron may start to recover
+            at zero stress [K] (30 C: the thesis line sigma_M(T) reaches 0 at 30.7 C,
+            equations.md 2). Below it a neuron's detwinned state must be stable (sigma_r <= -m)
+            at zero load, like the thesis wire's (sigma_M(24 C) < 0); a neuron that reverts at
+            room temperature under the pretension and re-detwins on the next update makes the
+            sigma(k-1) pair scheme chatter.
+        weight_sum: sum w^2 of the transforming neurons after calibration (None: unchanged).
+            The measured wire recovers 0.78 eps_T (4.1-4.6 % strain at 50-200 MPa); the thesis
+            wire recovers all of eps_T = 0.053 (MAS: x+ + x- = 1) and is installed at
+            eps_p = 0.0425 = 0.8 eps_T, keeping a detwinning reserve in the antagonist. 1.0 scales
+            the weights up by 1 / sum w^2 and removes the fixed austenite neuron (3.10).
+    """
+
+    temperature_offset_k: float
+    slope_pa_k: float
+    pivot_stress_pa: float = 200e6
+    margin_pa: float = 25e6
+    min_reverse_temperature_k: float = 297.15
+    weight_sum: float | None = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("temperature_offset_k", "slope_pa_k", "pivot_stress_pa"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise InvalidParameter(f"Calibration.{name} = {v!r}: must be finite")
+        if self.slope_pa_k <= 0:
+            raise InvalidParameter(f"Calibration.slope_pa_k = {self.slope_pa_k!r}: must be > 0")
+        if not (
+            math.isfinite(self.min_reverse_temperature_k) and self.min_reverse_temperature_k > 0
+        ):
+            raise InvalidParameter(
+                f"Calibration.min_reverse_temperature_k = {self.min_reverse_temperature_k!r}: "
+                "must be > 0 K"
+            )
+        if self.weight_sum is not None and not (0.0 < self.weight_sum <= 1.0):
+            raise InvalidParameter(
+                f"Calibration.weight_sum = {self.weight_sum!r}: must be in (0, 1] or None"
+            )
+        if not (math.isfinite(self.margin_pa) and self.margin_pa >= 0):
+            raise InvalidParameter(f"Calibration.margin_pa = {self.margin_pa!r}: must be >= 0")
+
+    def to_dict(self) -> dict[str, float | None]:
+        return {k: (None if v is None else float(v)) for k, v in asdict(self).items()}
+
+
+def calibrate(neurons: ThreePhaseNeurons, cal: Calibration) -> ThreePhaseNeurons:
+    """Apply a :class:`Calibration` to every neuron (3.17), (3.18), (3.21).
+
+    a_f' = a (one slope for all neurons) and Delta sigma' = a Delta sigma / a_f; the forward
+    threshold at the pivot stress, T_fwd(sigma_p) = T_f + (sigma_p - sigma_M+/-) / a_f, moves by
+    -offset; T_f' follows from the line through it: T_f' = T_fwd(sigma_p) - offset -
+    (sigma_p - sigma_M+/-') / a. So every threshold moves with stress at 1/a K/Pa as in the
+    thesis, each neuron keeps its hysteresis Delta sigma'/a_f' = Delta sigma/a_f [K], and the
+    neurons keep their spread of T_fwd at the pivot stress (parallel lines: at every stress).
+
+    Loop margins: Delta sigma' >= 2 m and m <= sigma_M+/-' <= Delta sigma' - m. Stable at room
+    temperature: where a neuron would start to recover at zero stress below T_min, i.e.
+    T_f' + (Delta sigma' - sigma_M+/-' - m) / a < T_min, its T_f' is raised to meet T_min (its
+    thresholds move up rigidly). Raises InvalidParameter if a T_f' would not be > 0 K.
+    With ``weight_sum`` the squared weights are scaled to that sum
+    (the fixed austenite neuron takes the rest, (3.10)); chi's are unchanged.
+    """
+    sp = cal.pivot_stress_pa
+    af, width = neurons.slope_pa_k, neurons.width_pa
+    s0 = neurons.sigma_twinned_pa
+    t_fwd_new = neurons.temperature_f_k + (sp - s0) / af - cal.temperature_offset_k
+    af_new = np.full_like(af, cal.slope_pa_k)
+    m = cal.margin_pa
+    width_new = np.maximum(cal.slope_pa_k * width / af, 2.0 * m)
+    s0_new = np.clip(s0, m, width_new - m)
+    tf_new = t_fwd_new - (sp - s0_new) / af_new
+    tf_floor = cal.min_reverse_temperature_k - (width_new - s0_new - m) / af_new
+    tf_new = np.maximum(tf_new, tf_floor)
+    if np.any(tf_new <= 0):
+        raise InvalidParameter(
+            f"calibrate: {cal} gives T_f down to {tf_new.min():.1f} K; must stay > 0 K"
+        )
+    changes: dict[str, Any] = {
+        "temperature_f_k": tf_new,
+        "slope_pa_k": af_new,
+        "sigma_twinned_pa": s0_new,
+        "width_pa": width_new,
+    }
+    if cal.weight_sum is not None:
+        w2 = neurons.weight**2
+        total = np.sum(w2, axis=-1, keepdims=True)
+        if np.any(total <= 0):
+            raise InvalidParameter("calibrate: weight_sum given but the neurons carry no weight")
+        changes["weight"] = np.sqrt(w2 * (cal.weight_sum / total))
+        rest = 1.0 - cal.weight_sum - np.asarray(neurons.fixed_detwinned_weight) ** 2
+        changes["fixed_austenite_weight"] = np.sqrt(np.maximum(rest, 0.0))
+    return neurons.replace(**changes)
+
+
+@dataclass(frozen=True)
+class ThesisTargets:
+    """The thesis' transformation stresses (section 2.5; Table 2.1), read as the stresses at
+    which a fraction ``recovered`` of the detwinned strain is recovered on heating.
+
+    Attributes:
+        stress_low_pa, temperature_low_k: sigma_M(85 C) = 190 MPa.
+        stress_high_pa, temperature_high_k: sigma_M(95 C) = 225 MPa.
+        recovered: Which point of the spread reverse transformation the single-crystal sigma_M
+            line stands for (0.5: the middle).
+    """
+
+    stress_low_pa: float = 190e6
+    temperature_low_k: float = 85.0 + _KELVIN
+    stress_high_pa: float = 225e6
+    temperature_high_k: float = 95.0 + _KELVIN
+    recovered: float = 0.05
+
+    @property
+    def slope_pa_k(self) -> float:
+        return (self.stress_high_pa - self.stress_low_pa) / (
+            self.temperature_high_k - self.temperature_low_k
+        )
+
+
+def fit_calibration(
+    neurons: ThreePhaseNeurons,
+    targets: ThesisTargets | None = None,
+    *,
+    pivot_stress_pa: float = 200e6,
+    iterations: int = 12,
+    tol_k: float = 0.05,
+    step_k: float = 0.1,
+    **cal_kw: Any,
+) -> tuple[Calibration, dict[str, float]]:
+    """Find (offset, slope factor) so that the calibrated network recovers ``targets.recovered``
+    of its strain at 85 C under 190 MPa and at 95 C under 225 MPa.
+
+    A fixed-point iteration: the temperature difference between the two stresses scales as 1/a,
+    and the offset moves the pair rigidly. Returns the calibration and a report (achieved
+    temperatures in C, iterations). ``cal_kw`` are the other :class:`Calibration` fields.
+    """
+    tg = targets or ThesisTargets()
+    q = tg.recovered
+    dt_target = tg.temperature_high_k - tg.temperature_low_k
+
+    def temps(cal: Calibration) -> tuple[float, float]:
+        nz = calibrate(neurons, cal)
+        lo = transformation_temperatures(nz, tg.stress_low_pa, (q,), step_k=step_k)["heating"][q]
+        hi = transformation_temperatures(nz, tg.stress_high_pa, (q,), step_k=step_k)["heating"][q]
+        return lo, hi
+
+    cal = Calibration(0.0, tg.slope_pa_k, pivot_stress_pa, **cal_kw)
+    t_lo, t_hi = temps(cal)
+    for it in range(1, iterations + 1):
+        if not (math.isfinite(t_lo) and math.isfinite(t_hi) and t_hi > t_lo):
+            raise InvalidParameter(
+                f"fit_calibration: reverse transformation not found ({t_lo}, {t_hi} K)"
+            )
+        a = cal.slope_pa_k * (t_hi - t_lo) / dt_target
+        off = cal.temperature_offset_k + (t_lo - tg.temperature_low_k)
+        cal = Calibration(off, a, pivot_stress_pa, **cal_kw)
+        t_lo, t_hi = temps(cal)
+        if (
+            abs(t_lo - tg.temperature_low_k) < tol_k
+            and abs(t_hi - tg.temperature_high_k) < tol_k
+        ):
+            break
+    report = {
+        "iterations": float(it),
+        "temperature_at_low_stress_c": t_lo - _KELVIN,
+        "temperature_at_high_stress_c": t_hi - _KELVIN,
+    }
+    return cal, report
