@@ -356,7 +356,9 @@ def sample_neurons(
         if bad.size == 0:
             return out
         out[:, bad] = lo[:, None] + (hi - lo)[:, None] * rng.random((4, bad.size))
-    raise InvalidParameter(f"NeuronRanges: almost no neuron in the box meets its constraints: {ranges}")
+    raise InvalidParameter(
+        f"NeuronRanges: almost no neuron in the box meets its constraints: {ranges}"
+    )
 
 
 @dataclass(frozen=True)
@@ -685,7 +687,9 @@ def fit_three_phase(
     ref = np.concatenate([_reference(c, e_austenite_pa) for c in curves])
     offset = ref if normalisation == "none" else np.zeros_like(ref)  # prediction = A w2 - offset
     target = y + offset
-    is_val = np.concatenate([np.arange(c.n) % validation_every == validation_every - 1 for c in curves])
+    is_val = np.concatenate(
+        [np.arange(c.n) % validation_every == validation_every - 1 for c in curves]
+    )
     tr, va = ~is_val, is_val
     lo, hi = ranges.lows_highs()
     u = sample_neurons(rng, n_neurons, ranges)
@@ -702,11 +706,17 @@ def fit_three_phase(
         val = float(np.sqrt(np.mean(res[va] ** 2)))
         trn = float(np.sqrt(np.mean(res[tr] ** 2)))
         alive = w2 > 1e-12 * max(float(w2.max()), 1e-300)
-        history.append({"round": rnd, "train_rmse": trn, "validation_rmse": val,
-                        "active": int(alive.sum())})
+        history.append(
+            {"round": rnd, "train_rmse": trn, "validation_rmse": val, "active": int(alive.sum())}
+        )
         if val < best["val"]:
-            best = {"val": val, "train": trn, "u": u[:, alive].copy(), "w2": w2[alive].copy(),
-                    "round": rnd}
+            best = {
+                "val": val,
+                "train": trn,
+                "u": u[:, alive].copy(),
+                "w2": w2[alive].copy(),
+                "round": rnd,
+            }
             since_best = 0
         else:
             since_best += 1
@@ -726,17 +736,28 @@ def fit_three_phase(
             new_u[:, :n_mut] = np.clip(u[:, parents] + step, lo[:, None], hi[:, None])
             new_u = sample_neurons(rng, dead.size, ranges, u=new_u)
         u[:, dead] = new_u
-        cols[:, dead] = _design(ranges.to_params(new_u), schedules, curves, normalisation,
-                                material)
+        cols[:, dead] = _design(ranges.to_params(new_u), schedules, curves, normalisation, material)
     params = ranges.to_params(best["u"])
     w2 = best["w2"]
     lm_result: LMResult | None = None
     if refine:
-        params, w2, lm_result = _refine(params, w2, schedules, curves, tr, va, target,
-                                        normalisation, material, refine_epochs)
+        params, w2, lm_result = _refine(
+            params,
+            w2,
+            schedules,
+            curves,
+            tr,
+            va,
+            target,
+            normalisation,
+            material,
+            refine_epochs,
+            ranges,
+        )
     fixed_a = max(0.0, 1.0 - float(w2.sum())) if normalisation == "fixed_austenite" else 0.0
-    neurons = _neurons(params, np.sqrt(w2), fixed_austenite_weight=np.asarray(math.sqrt(fixed_a)),
-                       **material)
+    neurons = _neurons(
+        params, np.sqrt(w2), fixed_austenite_weight=np.asarray(math.sqrt(fixed_a)), **material
+    )
     errors = {}
     res_all = []
     for c in curves:
@@ -797,8 +818,12 @@ def _refine(
     normalisation: Normalisation,
     material: dict[str, float],
     epochs: int,
+    ranges: NeuronRanges,
 ) -> tuple[np.ndarray, np.ndarray, LMResult]:
-    """LM on (w, T_f, a_f, sigma_M+/-, Delta sigma) of the weighted neurons, exact Jacobian."""
+    """LM on (w, T_f, a_f, sigma_M+/-, Delta sigma) of the weighted neurons, exact Jacobian.
+
+    Delta sigma enters as sigma_M+/- + g with g >= m, so the loop margins (and T_f >= its bound)
+    are box bounds that LM keeps by projection."""
     n = w2.size
     ea = material["e_austenite_pa"]
     ref = np.concatenate([_reference(c, ea) for c in curves])
@@ -806,7 +831,8 @@ def _refine(
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return x[:n], x[n:].reshape(4, n) * _PARAM_SCALE[:, None]
+        p = x[n:].reshape(4, n) * _PARAM_SCALE[:, None]
+        return x[:n], np.array([p[0], p[1], p[2], p[2] + p[3]])  # width = s0 + g
 
     def model(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = x.tobytes()
@@ -834,12 +860,22 @@ def _refine(
         w, _ = unpack(x)
         eps, deps = model(x)
         jw = 2.0 * eps * w
-        jp = deps * (w**2) * _PARAM_SCALE[:, None, None]  # (4, K, n)
+        d = np.array([deps[0], deps[1], deps[2] + deps[3], deps[3]])  # chain rule of s0 + g
+        jp = d * (w**2) * _PARAM_SCALE[:, None, None]  # (4, K, n)
         return np.hstack([jw, *jp])
 
-    x0 = np.concatenate([np.sqrt(w2), (params / _PARAM_SCALE[:, None]).ravel()])
-    lower = np.concatenate([np.zeros(n), np.full(n, 1.0), np.full(n, 0.1),
-                            np.zeros(n), np.full(n, 1.0)])
+    q = np.array([params[0], params[1], params[2], params[3] - params[2]])
+    x0 = np.concatenate([np.sqrt(w2), (q / _PARAM_SCALE[:, None]).ravel()])
+    m_mpa = ranges.margin_pa / 1e6
+    lower = np.concatenate(
+        [
+            np.zeros(n),
+            np.full(n, ranges.min_temperature_f_c + _KELVIN),
+            np.full(n, 0.1),
+            np.full(n, m_mpa),
+            np.full(n, max(m_mpa, 1.0)),
+        ]
+    )
     result = levenberg_marquardt(
         lambda x: full_residual(x)[tr],
         x0,
@@ -883,8 +919,10 @@ def _branch_interp(src: IsobaricCurve, at: IsobaricCurve) -> np.ndarray:
     out = np.empty(at.n)
     i_src = int(np.argmax(src.temperature_k))
     i_at = int(np.argmax(at.temperature_k))
-    for src_sl, at_sl in ((slice(0, i_src + 1), slice(0, i_at + 1)),
-                          (slice(i_src, None), slice(i_at + 1, None))):
+    for src_sl, at_sl in (
+        (slice(0, i_src + 1), slice(0, i_at + 1)),
+        (slice(i_src, None), slice(i_at + 1, None)),
+    ):
         t, e = src.temperature_k[src_sl], src.strain[src_sl]
         order = np.argsort(t, kind="stable")
         out[at_sl] = np.interp(at.temperature_k[at_sl], t[order], e[order])

@@ -43,6 +43,10 @@ __all__ = [
     "resolve_material",
     "load_material",
     "load_material_with_metadata",
+    "antagonistic_check",
+    "characteristics",
+    "plot_fit",
+    "build_default_materials",
 ]
 
 DEFAULT_MATERIAL = "flexinol_thesis"
@@ -371,7 +375,8 @@ def fit_calibration(
 
     cal = Calibration(0.0, tg.slope_pa_k, pivot_stress_pa, **cal_kw)
     t_lo, t_hi = temps(cal)
-    for it in range(1, iterations + 1):
+    it = 0
+    for it in range(1, iterations + 1):  # noqa: B007
         if not (math.isfinite(t_lo) and math.isfinite(t_hi) and t_hi > t_lo):
             raise InvalidParameter(
                 f"fit_calibration: reverse transformation not found ({t_lo}, {t_hi} K)"
@@ -380,10 +385,7 @@ def fit_calibration(
         off = cal.temperature_offset_k + (t_lo - tg.temperature_low_k)
         cal = Calibration(off, a, pivot_stress_pa, **cal_kw)
         t_lo, t_hi = temps(cal)
-        if (
-            abs(t_lo - tg.temperature_low_k) < tol_k
-            and abs(t_hi - tg.temperature_high_k) < tol_k
-        ):
+        if abs(t_lo - tg.temperature_low_k) < tol_k and abs(t_hi - tg.temperature_high_k) < tol_k:
             break
     report = {
         "iterations": float(it),
@@ -391,3 +393,157 @@ def fit_calibration(
         "temperature_at_high_stress_c": t_hi - _KELVIN,
     }
     return cal, report
+
+
+# --------------------------------------------------------------------------------------------
+# Checks and the build of the default materials
+# --------------------------------------------------------------------------------------------
+
+
+def antagonistic_check(
+    neurons: ThreePhaseNeurons,
+    *,
+    ambient_c: float = 24.0,
+    peak_c: float = 95.0,
+    step_k: float = 0.5,
+) -> dict[str, float]:
+    """Quasi-static PCB pair (:mod:`twin.sma.pcb`, series scheme 3.62-3.71): xz+ heated from
+    ``ambient_c`` to ``peak_c`` and cooled back, xz- held at ambient; both tendons installed
+    prestrained at theta = 0. Returns the bend at the peak, the residual bend after cooling and
+    the largest bend [deg]. The thesis: 0-90 deg, residual about 10 deg (thesis-facts.md)."""
+    from twin.sma.pcb import simulate_pair
+
+    n = max(2, math.ceil((peak_c - ambient_c) / step_k) + 1)
+    up = np.linspace(ambient_c, peak_c, n)
+    t_plus = np.concatenate([up, up[::-1][1:]]) + _KELVIN
+    t_minus = np.full_like(t_plus, ambient_c + _KELVIN)
+    theta = np.degrees(simulate_pair(neurons, neurons, t_plus, t_minus).theta_rad)
+    return {
+        "theta_at_peak_deg": float(theta[n - 1]),
+        "residual_deg": float(theta[-1]),
+        "max_deg": float(np.max(theta)),
+    }
+
+
+def characteristics(neurons: ThreePhaseNeurons) -> dict[str, Any]:
+    """Transformation temperatures [C] (5/50/95 % recovered on heating, formed on cooling) at
+    50, 100, 190, 200 and 225 MPa, and the stress hysteresis at 200 MPa (50 % points times the
+    thresholds' slope) — the numbers the README reports."""
+    out: dict[str, Any] = {}
+    for s in (50e6, 100e6, 190e6, 200e6, 225e6):
+        tt = transformation_temperatures(neurons, s)
+        out[f"{s / 1e6:.0f}MPa"] = {
+            branch: {f"{q:g}": round(v - _KELVIN, 2) for q, v in vals.items()}
+            for branch, vals in tt.items()
+        }
+    h = out["200MPa"]
+    out["hysteresis_k_at_200MPa"] = round(h["heating"]["0.5"] - h["cooling"]["0.5"], 2)
+    return out
+
+
+def plot_fit(
+    neurons: ThreePhaseNeurons, curves: Sequence[Any], path: str | Path, title: str = ""
+) -> None:
+    """Fit-vs-data figure: measured strain (dots) and the network (lines) against temperature."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from twin.sma.fit import curve_errors, predict_strain
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 4), sharey=True)
+    for ax, c in zip(np.atleast_1d(axes), curves, strict=True):
+        pred = predict_strain(neurons, c)
+        err = curve_errors(pred, c)
+        ax.plot(c.temperature_c, c.strain * 100, "k.", ms=2, label="measured")
+        ax.plot(c.temperature_c, pred * 100, "r-", lw=1, label="HRNN")
+        ax.set_title(f"{c.label}: RMSE {err['rmse_strain']:.1e}")
+        ax.set_xlabel("temperature [C]")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("strain [%]")
+    np.atleast_1d(axes)[0].legend()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def build_default_materials(
+    data_dir: str | Path | None = None,
+    out_dir: str | Path | None = None,
+    *,
+    n_neurons: int = 300,
+    seed: int = 0,
+    refine: bool = True,
+) -> dict[str, Any]:
+    """Fit ``flexinol.npz`` to the measured curves, derive ``flexinol_thesis.npz``, plot both.
+
+    Reproduce with ``python -m twin.sma.material`` (writes ``models/materials``).
+    """
+    import hashlib
+    import time
+
+    from twin.sma.data import read_isobaric
+    from twin.sma.fit import fit_three_phase
+    from twin.sma.hrnn import save_hrnn
+
+    root = Path(__file__).resolve().parents[2] / "models" / "materials"
+    out = Path(out_dir) if out_dir is not None else root
+    data = Path(data_dir) if data_dir is not None else root / "data"
+    files = sorted(data.glob("isobaric_*MPa.txt"), key=lambda p: int(p.stem.split("_")[1][:-3]))
+    if not files:
+        raise UnknownName(f"no isobaric_*MPa.txt files in {data}")
+    curves = [read_isobaric(p) for p in files]
+    t0 = time.perf_counter()
+    fit = fit_three_phase(curves, n_neurons=n_neurons, seed=seed, refine=refine)
+    fit_s = time.perf_counter() - t0
+    provenance = {
+        "data": "Flexinol isobaric curves, maestrolab/calibrating data/NiTi_flexinol "
+        "(models/materials/data/README.md)",
+        "data_files": {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in files},
+        "date": time.strftime("%Y-%m-%d"),
+        "code": "twin.sma.material.build_default_materials",
+    }
+    raw_meta = {
+        **provenance,
+        "kind": "raw fit: three-phase stress-based HRNN (thesis 3.6 setting)",
+        "fit": fit.settings,
+        "fit_seconds": fit_s,
+        "n_neurons": fit.neurons.n_neurons,
+        "errors": fit.errors,
+        "train_rmse": fit.train_rmse,
+        "validation_rmse": fit.validation_rmse,
+        "characteristics": characteristics(fit.neurons),
+    }
+    cal, rep = fit_calibration(fit.neurons)
+    thesis = calibrate(fit.neurons, cal)
+    pair = antagonistic_check(thesis)
+    thesis_meta = {
+        **provenance,
+        "kind": "flexinol.npz calibrated to the thesis wire (section 2.5): sigma_M(85 C) = "
+        "190 MPa, sigma_M(95 C) = 225 MPa as the onset (5 %) of the reverse transformation",
+        "calibration": cal.to_dict(),
+        "calibration_targets": asdict(ThesisTargets()),
+        "calibration_report": rep,
+        "characteristics": characteristics(thesis),
+        "antagonistic_pair_24_95_24_c": pair,
+        "n_neurons": thesis.n_neurons,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    save_hrnn(out / "flexinol.npz", fit.neurons, raw_meta)
+    save_hrnn(out / "flexinol_thesis.npz", thesis, thesis_meta)
+    plot_fit(
+        fit.neurons,
+        curves,
+        out / "flexinol_fit.png",
+        f"flexinol.npz: {fit.neurons.n_neurons} neurons, chi_m = {fit.neurons.chi_m_per_pa:g} /Pa",
+    )
+    return {"raw": raw_meta, "thesis": thesis_meta}
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import json
+
+    print(json.dumps(build_default_materials(), indent=1, default=str))
