@@ -181,6 +181,18 @@ class TipTracker:
                 )
         return self._pair(blobs, t_s, previous, pixels)
 
+    def view_blobs(self, name: str, image: Any) -> list[ViewBlob]:
+        """The ball-shaped blobs of one view (base and identity marks excluded); [] if none."""
+        cam = self.calibration.camera(name)
+        g = to_grey(image)
+        if g.shape != (cam.height, cam.width):
+            raise InvalidInput(
+                f"{name} image is {g.shape[1]}x{g.shape[0]}; the calibration expects "
+                f"{cam.width}x{cam.height}"
+            )
+        result = self._view(name, g)
+        return [] if isinstance(result, str) else result[0]
+
     # ------------------------------------------------------------------ per view
 
     def _greys(self, images: Mapping[str, Any] | Sequence[Any]) -> dict[str, NDArray[np.uint8]]:
@@ -273,7 +285,6 @@ class TipTracker:
         bg: float,
         geo: _ViewGeometry,
     ) -> ViewBlob | None:
-        cfg = self.config
         x, y, w, h = box
         pad = 4
         H, W = grey.shape
@@ -293,7 +304,6 @@ class TipTracker:
         if np.any(others):  # neighbouring dark blobs must not capture the rays
             win[others] = local_bg
         dark = float(np.percentile(win[inside], 10))
-        level = np.float32(dark + cfg.edge_level * (local_bg - dark))
         ys, xs = np.nonzero(inside)
         centroid = (float(xs.mean()) + x0, float(ys.mean()) + y0)
         r_max = 0.5 * math.hypot(w, h) + 3.0
@@ -302,7 +312,7 @@ class TipTracker:
         centre = np.array([centroid[0] - x0, centroid[1] - y0], dtype=np.float32)
         pts = None
         for _ in range(2):  # second pass casts from the fitted centre: rays normal to the edge
-            edge = self._edge_points(win, centre, radii, step, level)
+            edge = self._edge_points(win, centre, radii, step, dark, local_bg)
             if edge.shape[0] < 8:
                 return None
             edge_px = edge + np.array([x0, y0], dtype=np.float32)
@@ -336,9 +346,17 @@ class TipTracker:
         centre: NDArray[np.float32],
         radii: NDArray[np.float32],
         step: float,
-        level: np.float32,
+        dark: float,
+        bg: float,
     ) -> NDArray[np.float32]:
-        """Outermost dark -> bright crossing of ``level`` along each ray (N x 2, window coords)."""
+        """Outermost dark -> bright edge along each ray (N x 2, window coordinates).
+
+        The edge is where the profile crosses ``dark + edge_level * (outside - dark)``, with
+        ``outside`` the brightest value within 1.5 px beyond the ball on that ray: the same
+        fraction of the step on every ray, whether the ball meets the white backdrop or the
+        grey side of the catheter body, so the silhouette is not pushed towards the body.
+        """
+        lvl = self.config.edge_level
         d = self._dirs
         mapx = centre[0] + d[:, 0:1] * radii[None, :]
         mapy = centre[1] + d[:, 1:2] * radii[None, :]
@@ -349,16 +367,22 @@ class TipTracker:
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         )
-        dark = prof < level
-        has = dark.any(axis=1)
         n = prof.shape[1]
-        last = n - 1 - np.argmax(dark[:, ::-1], axis=1)
-        ok = has & (last < n - 1)
+        below = prof < np.float32(dark + lvl * (bg - dark))
+        last = n - 1 - np.argmax(below[:, ::-1], axis=1)
+        ok = below.any(axis=1) & (last < n - 1)
+        k = max(1, int(round(1.5 / step)))
+        idx = np.minimum(last[:, None] + np.arange(1, k + 1)[None, :], n - 1)
+        outside = np.take_along_axis(prof, idx, axis=1).max(axis=1)
+        level = dark + lvl * (outside - dark)
+        below_i = (prof < level[:, None]) & (np.arange(n)[None, :] <= (last + k)[:, None])
+        last_i = n - 1 - np.argmax(below_i[:, ::-1], axis=1)
+        ok &= below_i.any(axis=1) & (last_i < n - 1) & (outside - dark > 0.25 * (bg - dark))
         rows = np.nonzero(ok)[0]
-        j = last[rows]
+        j = last_i[rows]
         v0 = prof[rows, j]
         v1 = prof[rows, j + 1]
-        frac = np.clip((level - v0) / np.maximum(v1 - v0, 1e-6), 0.0, 1.0)
+        frac = np.clip((level[rows] - v0) / np.maximum(v1 - v0, 1e-6), 0.0, 1.0)
         r = radii[j] + frac * step
         return np.column_stack([centre[0] + d[rows, 0] * r, centre[1] + d[rows, 1] * r]).astype(
             np.float32

@@ -1,0 +1,290 @@
+"""Off-screen rendering, webcam realism, video recording, framing, and the golden views.
+
+Golden views (``tests/golden/``): PNGs of both cameras for a few named poses, with the GL renderer
+string and the MuJoCo version that made them (``metadata.json``). Geometric checks always run: the
+ball centre found in a fresh render must sit within 0.25 px of the one in the golden image (other
+GL drivers move it by ~0.04 px, vision-hil.md 2.2) and within 0.3 px of the projected
+``tip_marker`` site (measured: median 0.04 px, max 0.2 px over 160 views). Pixels must match
+exactly when the renderer string is the golden's; otherwise only a coarse check runs (under 0.5 %
+of pixels off by more than 16), which catches broken lighting or framing but, like any global
+metric, not a 1-px shift of a 9-px ball (vision-hil.md 2.2): the geometric check does that.
+
+Regenerate after a deliberate change of the scene: ``CATHETER_TWIN_REGEN_GOLDEN=1 pytest
+tests/test_render.py -k golden``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+from twin.errors import InvalidParameter
+from twin.params import CAMERA_NAMES
+from twin.vision.render import (
+    StereoRenderer,
+    VideoRecorder,
+    WebcamRealism,
+    set_bend,
+    side_by_side,
+)
+from twin.vision.tracker import TipTracker
+
+GOLDEN_DIR = Path(__file__).parent / "golden"
+GOLDEN_POSES = {
+    "straight": (0.0, 0.0),
+    "xz_plus_60": (60.0, 90.0),
+    "yz_minus_45": (45.0, 180.0),
+    "diagonal_90": (90.0, 135.0),
+}
+REGEN = os.environ.get("CATHETER_TWIN_REGEN_GOLDEN") == "1"
+
+
+def _tip(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    return data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tip_marker")].copy()
+
+
+# ----------------------------------------------------------------------------- geometry only
+
+
+def test_whole_workspace_is_framed_by_both_cameras(vision_scene):  # type: ignore[no-untyped-def]
+    model, _, calib = vision_scene
+    data = mujoco.MjData(model)
+    r = calib.marker_diameter_m / 2.0
+    bodies = [i for i in range(model.nbody) if model.body(i).name.startswith("link_")]
+    for theta_deg in (0.0, 45.0, 90.0):
+        for phi_deg in range(0, 360, 15):
+            set_bend(model, data, math.radians(theta_deg), math.radians(phi_deg))
+            tip = _tip(model, data)
+            points = np.vstack([data.xpos[bodies], tip + r * np.vstack([np.eye(3), -np.eye(3)])])
+            for cam in calib.cameras:
+                uv = cam.project(points)
+                margin = min(uv[:, 0].min(), uv[:, 1].min())
+                margin = min(
+                    margin, cam.width - 1 - uv[:, 0].max(), cam.height - 1 - uv[:, 1].max()
+                )
+                assert margin > 10, (cam.name, theta_deg, phi_deg, margin)
+    tip_lateral = float(np.hypot(*tip[:2]))
+    assert tip_lateral > 0.083  # theta = 90 deg reaches ~84 mm
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+@pytest.mark.render
+def test_renders_both_views_as_bgr_uint8_at_the_requested_size(vision_scene):  # type: ignore[no-untyped-def]
+    model, data, _ = vision_scene
+    set_bend(model, data, 0.5, 0.3)
+    for w, h in ((640, 480), (320, 240)):
+        with StereoRenderer(model, width=w, height=h) as r:
+            frames = r.render(data)
+        assert list(frames) == list(CAMERA_NAMES)
+        for img in frames.values():
+            assert img.shape == (h, w, 3) and img.dtype == np.uint8
+            assert np.median(img) == 255  # white backdrop fills the view
+            assert img.min() < 40  # the black ball and clamp are in it
+
+
+@pytest.mark.render
+def test_rendering_is_deterministic_and_follows_the_state(vision_scene, stereo_renderer):  # type: ignore[no-untyped-def]
+    model, data, _ = vision_scene
+    set_bend(model, data, 0.8, 1.0)
+    a = stereo_renderer.render(data)
+    b = stereo_renderer.render(data)
+    set_bend(model, data, 0.9, 1.0)
+    c = stereo_renderer.render(data)
+    for name in CAMERA_NAMES:
+        np.testing.assert_array_equal(a[name], b[name])
+        assert np.any(a[name] != c[name])
+
+
+@pytest.mark.render
+def test_realism_is_seeded_and_does_what_it_says(vision_scene):  # type: ignore[no-untyped-def]
+    model, data, _ = vision_scene
+    set_bend(model, data, 0.8, 1.0)
+    realism = WebcamRealism(gain=0.7, offset_dn=10.0, blur_sigma_px=0.0, noise_std_dn=4.0)
+    frames = []
+    for seed in (1, 1, 2):
+        with StereoRenderer(model, realism=realism, seed=seed) as r:
+            frames.append(r.render(data)["cam_xz"])
+    np.testing.assert_array_equal(frames[0], frames[1])
+    assert np.any(frames[0] != frames[2])
+    backdrop = frames[0][200:240, 20:60].astype(float)  # a patch of white backdrop
+    assert backdrop.mean() == pytest.approx(0.7 * 255 + 10.0, abs=1.0)
+    assert backdrop.std() == pytest.approx(4.0, rel=0.25)
+    clean = side_by_side({"cam_xz": frames[0], "cam_yz": frames[0]})
+    assert clean.shape == (480, 1280, 3)
+
+
+def test_realism_blur_softens_edges_and_rejects_bad_values():  # type: ignore[no-untyped-def]
+    img = np.full((40, 40, 3), 255, np.uint8)
+    img[:, 20:] = 0
+    rng = np.random.default_rng(0)
+    sharp = np.abs(np.diff(img[20, :, 0].astype(int))).max()
+    soft = np.abs(np.diff(WebcamRealism(blur_sigma_px=1.5).apply(img, rng)[20, :, 0].astype(int)))
+    assert soft.max() < 0.5 * sharp
+    with pytest.raises(InvalidParameter, match="gain"):
+        WebcamRealism(gain=0.0)
+    with pytest.raises(InvalidParameter, match="noise_std_dn"):
+        WebcamRealism(noise_std_dn=float("nan"))
+
+
+@pytest.mark.render
+def test_camera_rate_renders_on_its_time_grid(vision_scene):  # type: ignore[no-untyped-def]
+    model, data, _ = vision_scene
+    with StereoRenderer(model, width=64, height=48, camera_rate_hz=25.0) as r:
+        got = [t for t in np.arange(0.0, 0.2 - 1e-9, 0.002) if r.render_if_due(data, t) is not None]
+    np.testing.assert_allclose(got, np.arange(0.0, 0.2 - 1e-9, 0.04), atol=1e-9)
+
+
+@pytest.mark.render
+def test_video_recorder_writes_side_by_side_mp4_and_png_frames(vision_scene, tmp_path):  # type: ignore[no-untyped-def]
+    model, data, _ = vision_scene
+    path = tmp_path / "run" / "video.mp4"
+    with (
+        StereoRenderer(model, width=320, height=240) as r,
+        VideoRecorder(path, fps=10.0, png_dir=tmp_path / "frames") as rec,
+    ):
+        for k in range(5):
+            set_bend(model, data, 0.3 * k, 0.5)
+            rec.write(r.render(data))
+    cap = cv2.VideoCapture(str(path))
+    n, size = 0, None
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        n, size = n + 1, frame.shape
+    cap.release()
+    assert n == 5 and size == (240, 640, 3)
+    pngs = sorted(p.name for p in (tmp_path / "frames").glob("*.png"))
+    assert len(pngs) == 10 and pngs[0] == "cam_xz_000000.png"
+
+
+# ----------------------------------------------------------------------------- goldens
+
+
+def golden_problems(
+    actual: dict[str, np.ndarray],
+    golden: dict[str, np.ndarray],
+    expected_px: dict[str, tuple[float, float]],
+    tracker: TipTracker,
+    exact: bool,
+) -> list[str]:
+    """What is wrong with ``actual`` against the golden views ([] = nothing)."""
+    problems = []
+    for name in CAMERA_NAMES:
+        a, g = actual[name], golden[name]
+        if a.shape != g.shape:
+            problems.append(f"{name}: shape {a.shape} != golden {g.shape}")
+            continue
+        diff = np.abs(a.astype(int) - g.astype(int))
+        if exact and diff.max() > 0:
+            problems.append(f"{name}: {int((diff.max(axis=2) > 0).sum())} pixels differ")
+        if not exact and (diff.max(axis=2) > 16).mean() > 0.005:
+            problems.append(f"{name}: {(diff.max(axis=2) > 16).mean():.2%} pixels off by > 16")
+        ba, bg = tracker.view_blobs(name, a), tracker.view_blobs(name, g)
+        if len(ba) != 1 or len(bg) != 1:
+            problems.append(f"{name}: {len(ba)} balls found (golden: {len(bg)})")
+            continue
+        shift = math.dist(ba[0].uv, bg[0].uv)
+        if shift > 0.25:
+            problems.append(f"{name}: ball centre {shift:.3f} px from the golden's")
+        truth = math.dist(ba[0].uv, expected_px[name])
+        if truth > 0.3:
+            problems.append(f"{name}: ball centre {truth:.3f} px from the projected site")
+    return problems
+
+
+@pytest.fixture(scope="module")
+def golden_renders(vision_scene, stereo_renderer):  # type: ignore[no-untyped-def]
+    model, data, calib = vision_scene
+    out = {}
+    for pose, (theta_deg, phi_deg) in GOLDEN_POSES.items():
+        set_bend(model, data, math.radians(theta_deg), math.radians(phi_deg))
+        tip = _tip(model, data)
+        px = {c.name: tuple(float(v) for v in c.project(tip)) for c in calib.cameras}
+        out[pose] = (stereo_renderer.render(data), tip, px)
+    return out
+
+
+def _regenerate(golden_renders, renderer: StereoRenderer) -> None:  # type: ignore[no-untyped-def]
+    GOLDEN_DIR.mkdir(exist_ok=True)
+    meta = {
+        "gl_renderer": renderer.gl_renderer(),
+        "mujoco_version": mujoco.__version__,
+        "opencv_version": cv2.__version__,
+        "width": renderer.width,
+        "height": renderer.height,
+        "offsamples": int(renderer.model.vis.quality.offsamples),
+        "poses": {},
+    }
+    for pose, (frames, tip, px) in golden_renders.items():
+        for name, img in frames.items():
+            cv2.imwrite(str(GOLDEN_DIR / f"{pose}_{name}.png"), img)
+        theta_deg, phi_deg = GOLDEN_POSES[pose]
+        meta["poses"][pose] = {
+            "theta_deg": theta_deg,
+            "phi_deg": phi_deg,
+            "tip_marker_m": tip.tolist(),
+            "tip_px": {k: list(v) for k, v in px.items()},
+        }
+    (GOLDEN_DIR / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def _load_golden() -> tuple[dict, dict[str, dict[str, np.ndarray]]]:  # type: ignore[type-arg]
+    meta = json.loads((GOLDEN_DIR / "metadata.json").read_text())
+    images = {}
+    for pose in meta["poses"]:
+        images[pose] = {
+            n: cv2.imread(str(GOLDEN_DIR / f"{pose}_{n}.png"), cv2.IMREAD_COLOR)
+            for n in CAMERA_NAMES
+        }
+    return meta, images
+
+
+@pytest.mark.render
+def test_golden_views_still_match(golden_renders, stereo_renderer, vision_scene):  # type: ignore[no-untyped-def]
+    if REGEN:
+        _regenerate(golden_renders, stereo_renderer)
+    meta, images = _load_golden()
+    assert set(meta["poses"]) == set(GOLDEN_POSES)
+    exact = meta["gl_renderer"] == stereo_renderer.gl_renderer()
+    tracker = TipTracker(vision_scene[2])
+    for pose, (frames, tip, px) in golden_renders.items():
+        # the scene itself has not moved: same site position as when the golden was made
+        np.testing.assert_allclose(tip, meta["poses"][pose]["tip_marker_m"], atol=1e-9)
+        problems = golden_problems(frames, images[pose], px, tracker, exact)
+        assert not problems, f"{pose} ({'exact' if exact else 'coarse'}): {problems}"
+        m = tracker.measure(images[pose])
+        assert m.valid and np.linalg.norm(m.tip - tip) < 0.1e-3
+
+
+def _shift_ball(img: np.ndarray, uv: tuple[float, float], dx: int) -> np.ndarray:
+    """Move a 25 x 25 window around the ball ``dx`` pixels to the right."""
+    out = img.copy()
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    win = img[v - 12 : v + 13, u - 12 : u + 13]
+    out[v - 12 : v + 13, u - 12 + dx : u + 13 + dx] = win
+    return out
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("exact", [True, False])
+def test_golden_check_catches_a_one_pixel_tip_shift(golden_renders, vision_scene, exact):  # type: ignore[no-untyped-def]
+    meta, images = _load_golden()
+    tracker = TipTracker(vision_scene[2])
+    frames, _, px = golden_renders["xz_plus_60"]
+    golden = images["xz_plus_60"]
+    assert not golden_problems(golden, golden, px, tracker, exact)  # the check itself passes
+    shifted = dict(golden, cam_xz=_shift_ball(golden["cam_xz"], px["cam_xz"], 1))
+    diff = np.abs(shifted["cam_xz"].astype(int) - golden["cam_xz"].astype(int)).max(axis=2)
+    assert (diff > 16).mean() < 0.005  # too small for the pixel statistics
+    problems = golden_problems(shifted, golden, px, tracker, exact)
+    assert any("ball centre" in p for p in problems), problems
