@@ -46,6 +46,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         print(f"wrote board views to {out}")
         if not args.out:
             return 0
+        args.board_images = args.board_images or str(out)
     if not args.out:
         raise InvalidInput("calibrate: --out CALIB.json is required")
     if args.board_images:

@@ -18,6 +18,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import math  # noqa: E402
+import sys  # noqa: E402
 from collections.abc import Mapping, Sequence  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -115,6 +116,25 @@ def gl_renderer_string() -> str:
     return raw.decode() if isinstance(raw, bytes) else str(raw)
 
 
+def _use_egl_if_unchosen() -> None:
+    """Switch MuJoCo's off-screen context to EGL when nobody chose a backend.
+
+    MuJoCo picks its GL backend when it is first imported; if that happened before
+    ``MUJOCO_GL`` was set (another module imported mujoco first) it picked GLFW, which needs a
+    display. An explicit ``MUJOCO_GL`` from the user is always respected.
+    """
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # pragma: no cover - other MuJoCo layouts keep their choice
+        return
+    if getattr(gl_context, "_MUJOCO_GL", None) != "" or os.environ.get("MUJOCO_GL") != "egl":
+        return
+    if sys.platform.startswith("linux"):
+        from mujoco.egl import GLContext
+
+        gl_context.GLContext = GLContext  # type: ignore[misc,assignment]
+
+
 class StereoRenderer:
     """Renders the rig cameras of a MuJoCo model off-screen.
 
@@ -165,6 +185,7 @@ class StereoRenderer:
         self.period_s = None if camera_rate_hz is None else 1.0 / camera_rate_hz
         self._next_t = -np.inf
         self.option = mujoco.MjvOption()  # default groups: catheter and rig only, no sites
+        _use_egl_if_unchosen()
         self._renderer: mujoco.Renderer | None = mujoco.Renderer(model, self.height, self.width)
         self.frames_rendered = 0
 
