@@ -124,9 +124,7 @@ def read_isobaric(path: str | Path) -> IsobaricCurve:
             try:
                 v = float(field)
             except ValueError:
-                raise DataFileError(
-                    f"{p}:{lineno}: {name} {field!r} is not a number"
-                ) from None
+                raise DataFileError(f"{p}:{lineno}: {name} {field!r} is not a number") from None
             if not math.isfinite(v):
                 raise DataFileError(f"{p}:{lineno}: {name} is {field!r}; must be finite")
             values.append(v)

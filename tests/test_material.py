@@ -1,0 +1,148 @@
+"""Tests of twin.sma.material: the default tendon material, its calibration to the thesis wire."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from twin.errors import InvalidParameter, UnknownName
+from twin.sma.data import read_isobaric
+from twin.sma.fit import curve_errors, predict_strain
+from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.sma.material import (
+    Calibration,
+    antagonistic_check,
+    calibrate,
+    load_material,
+    load_material_with_metadata,
+    material_names,
+    resolve_material,
+    transformation_temperatures,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "models" / "materials" / "data"
+K = 273.15
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return load_material_with_metadata()
+
+
+@pytest.fixture(scope="module")
+def raw():
+    return load_material_with_metadata("flexinol")
+
+
+def test_default_material_loads_by_name_and_path(thesis):
+    nz, meta = thesis
+    assert isinstance(load_material(), ThreePhaseNeurons)
+    assert {"flexinol", "flexinol_thesis"} <= set(material_names())
+    path = resolve_material("flexinol_thesis")
+    assert load_material(path).n_neurons == nz.n_neurons
+    assert meta["calibration"]["slope_pa_k"] == pytest.approx(3.5e6)
+    with pytest.raises(UnknownName, match="flexinol_thesis"):
+        load_material("no_such_wire")
+
+
+def test_packaged_copies_equal_the_model_files():
+    for name in ("flexinol.npz", "flexinol_thesis.npz"):
+        a = (ROOT / "models" / "materials" / name).read_bytes()
+        b = (ROOT / "twin" / "data" / "materials" / name).read_bytes()
+        assert a == b, name
+
+
+@pytest.mark.parametrize("stress", [50, 100, 200])
+def test_raw_fit_reproduces_each_measured_curve(raw, stress):
+    nz, meta = raw
+    c = read_isobaric(DATA / f"isobaric_{stress}MPa.txt")
+    err = curve_errors(predict_strain(nz, c), c)
+    assert err["rmse_strain"] < 6e-4
+    assert err["rmse_strain"] == pytest.approx(meta["errors"][c.label]["rmse_strain"], rel=1e-6)
+
+
+def test_calibrated_material_meets_the_thesis_transformation_stresses(thesis):
+    nz, _ = thesis
+    lo = transformation_temperatures(nz, 190e6, (0.05,))["heating"][0.05]
+    hi = transformation_temperatures(nz, 225e6, (0.05,))["heating"][0.05]
+    assert lo - K == pytest.approx(85.0, abs=0.5)
+    assert hi - K == pytest.approx(95.0, abs=0.5)
+    low_load = transformation_temperatures(nz, 50e6, (0.95,))["heating"][0.95]
+    assert 75.0 < low_load - K < 95.0  # fully austenitic at about 85 C at low load
+    np.testing.assert_allclose(nz.slope_pa_k, 3.5e6)
+
+
+def test_calibrated_material_bends_the_pair_like_the_thesis(thesis):
+    out = antagonistic_check(thesis[0], step_k=1.0)
+    assert 70.0 <= out["theta_at_peak_deg"] <= 90.0
+    assert 5.0 <= out["residual_deg"] <= 20.0
+
+
+def test_default_material_keeps_its_state_at_room_temperature(thesis):
+    """chi_m = 1e-6 with 25 MPa margins: no bleed over many updates at 24 C and zero stress."""
+    h = ThreePhaseHRNN(thesis[0])
+    h.reset(297.15, 0.0, state="detwinned", detwinned_fraction=0.8)
+    f0 = h.mean_fractions()[0]
+    for _ in range(5000):
+        h.update(0.0, 297.15)
+    assert abs(h.mean_fractions()[0] - f0) < 1e-6
+
+
+def _neurons(n: int, seed: int) -> ThreePhaseNeurons:
+    rng = np.random.default_rng(seed)
+    af = rng.uniform(4e6, 15e6, n)
+    s0 = rng.uniform(30e6, 45e6, n)
+    return ThreePhaseNeurons(
+        temperature_f_k=rng.uniform(320, 360, n),
+        slope_pa_k=af,
+        sigma_twinned_pa=s0,
+        width_pa=s0 + rng.uniform(100e6, 200e6, n),
+        weight=np.sqrt(rng.uniform(0.001, 0.01, n)),
+    )
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.floats(-20.0, 20.0))
+def test_calibration_keeps_hysteresis_and_moves_pivot_thresholds(seed, offset):
+    nz = _neurons(12, seed)
+    cal = Calibration(offset, 3.5e6, margin_pa=0.0, min_reverse_temperature_k=1.0, weight_sum=None)
+    out = calibrate(nz, cal)
+    np.testing.assert_allclose(out.slope_pa_k, 3.5e6)
+    np.testing.assert_allclose(out.width_pa / out.slope_pa_k, nz.width_pa / nz.slope_pa_k)
+    fwd = nz.temperature_f_k + (200e6 - nz.sigma_twinned_pa) / nz.slope_pa_k
+    fwd_new = out.temperature_f_k + (200e6 - out.sigma_twinned_pa) / out.slope_pa_k
+    np.testing.assert_allclose(fwd_new, fwd - offset, atol=1e-9)
+    np.testing.assert_allclose(out.weight, nz.weight)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_calibration_margins_and_weight_sum(seed):
+    nz = _neurons(12, seed)
+    out = calibrate(nz, Calibration(0.0, 3.5e6))
+    m = 25e6
+    assert np.all(out.sigma_twinned_pa >= m - 1e-6)
+    assert np.all(out.width_pa - out.sigma_twinned_pa >= m - 1e-6)
+    # stable at 24 C and zero stress: sigma_r <= -m there
+    sig_r = (
+        out.sigma_twinned_pa
+        - out.width_pa
+        + out.slope_pa_k * np.maximum(297.15 - out.temperature_f_k, 0.0)
+    )
+    assert np.all(sig_r <= -m + 1e-3)
+    assert float(np.sum(out.weight**2)) == pytest.approx(1.0)
+    assert float(out.fixed_austenite_weight) == pytest.approx(0.0)
+
+
+def test_calibration_rejects_bad_values():
+    with pytest.raises(InvalidParameter, match="slope_pa_k"):
+        Calibration(0.0, -1.0)
+    with pytest.raises(InvalidParameter, match="weight_sum"):
+        Calibration(0.0, 3.5e6, weight_sum=1.5)
+    with pytest.raises(InvalidParameter, match="T_f"):
+        calibrate(_neurons(3, 0), Calibration(1e4, 3.5e6, min_reverse_temperature_k=1.0))
