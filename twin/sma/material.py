@@ -137,11 +137,9 @@ def isobaric_cycle(
     """Cool from austenite at ``high_k`` to ``low_k`` and heat back, at constant stress.
 
     Returns:
-        ``(temperature_k, detwinned_fraction, strain)`` of the heating branch followed by nothing
-        else: temperatures from ``low_k`` to ``high_k``; the detwinned fraction is the w^2-weighted
-        x_M+ including fixed neurons; the strain is the series output (3.23). Also the cooling
-        branch is available as the second half when ``both`` is needed: see
-        :func:`transformation_temperatures`.
+        ``(temperature_k, detwinned_fraction, strain)`` along the heating branch from ``low_k`` to
+        ``high_k`` in steps of at most ``step_k``: the w^2-weighted x_M+ (fixed neurons included)
+        and the series output (3.23). The cooling is the ``"cooled"`` reset.
     """
     if neurons.batch_shape != ():
         raise InvalidInput(f"isobaric_cycle: one network expected, got {neurons.shape}")
