@@ -233,3 +233,12 @@ def test_calibrate_cli_from_model_and_from_board_images(board_dir, tmp_path):  #
     assert abs(lab.cameras[0].K[0, 0] / exact.cameras[0].K[0, 0] - 1.0) < 0.005
     c = subprocess.run(base + ["--out", str(tmp_path / "c.json")], capture_output=True, text=True)
     assert c.returncode == 2 and "--from-model" in c.stderr
+
+
+def test_every_public_vision_name_imports():  # type: ignore[no-untyped-def]
+    import twin.vision
+
+    for name in twin.vision.__all__:
+        assert getattr(twin.vision, name) is not None
+    with pytest.raises(AttributeError):
+        twin.vision.not_a_name  # noqa: B018
