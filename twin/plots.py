@@ -63,3 +63,67 @@ def plot_run(log: dict[str, np.ndarray], out_dir: Path, title: str) -> list[Path
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     return paths
+
+
+def plot_tracking(
+    log: dict[str, np.ndarray], out_dir: Path, title: str, length_m: float
+) -> list[Path]:
+    """Closed-loop plots: theta and phi vs reference, plane errors, duties; tip path vs reference."""
+    from twin.kinematics import plane_angles, tip_position
+    from twin.metrics import wrap_deg
+
+    t = log["t_s"]
+    th, ph = np.radians(log["theta_deg"]), np.radians(log["phi_deg"])
+    th_r, ph_r = np.radians(log["theta_ref_deg"]), np.radians(log["phi_ref_deg"])
+    fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    axes[0].plot(t, log["theta_ref_deg"], "k:", label="reference")
+    axes[0].plot(t, log["theta_deg"], label="true")
+    axes[0].plot(t, log["theta_measured_deg"], "--", lw=0.8, label="measured (held)")
+    axes[0].set_ylabel("theta [deg]")
+    axes[0].set_title(title)
+    axes[1].plot(t, log["phi_ref_deg"], "k:", label="reference")
+    axes[1].plot(t, log["phi_deg"], label="true")
+    axes[1].plot(t, log["phi_measured_deg"], "--", lw=0.8, label="measured (held)")
+    axes[1].set_ylabel("phi [deg]")
+    xz, yz = plane_angles(th, ph)
+    xz_r, yz_r = plane_angles(th_r, ph_r)
+    axes[2].plot(t, np.degrees(xz_r - xz), label="xz plane error")
+    axes[2].plot(t, np.degrees(yz_r - yz), label="yz plane error")
+    axes[2].plot(t, wrap_deg(log["phi_ref_deg"] - log["phi_deg"]), lw=0.6, label="phi error")
+    axes[2].set_ylabel("error [deg]")
+    for i, name in enumerate(TENDON_NAMES):
+        axes[3].plot(t, log["duty"][:, i], label=name)
+    axes[3].set_ylabel("duty")
+    axes[3].set_xlabel("t [s]")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, ncol=4)
+    fig.tight_layout()
+    paths = [out_dir / "tracking.png"]
+    fig.savefig(paths[0], dpi=110)
+    plt.close(fig)
+
+    ref_tip = tip_position(th_r, ph_r, length_m)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5))
+    for ax, (i, j, names) in zip(axes, ((0, 1, ("x", "y")), (0, 2, ("x", "z"))), strict=True):
+        ax.plot(ref_tip[:, i] * 1e3, ref_tip[:, j] * 1e3, "k:", label="reference")
+        ax.plot(log["tip_true_m"][:, i] * 1e3, log["tip_true_m"][:, j] * 1e3, label="true tip")
+        ax.plot(
+            log["tip_measured_m"][:, i] * 1e3,
+            log["tip_measured_m"][:, j] * 1e3,
+            "--",
+            lw=0.8,
+            label="measured tip",
+        )
+        ax.set_xlabel(f"{names[0]} [mm]")
+        ax.set_ylabel(f"{names[1]} [mm]")
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_title("tip path, top view")
+    axes[1].set_title("tip path, side view")
+    fig.tight_layout()
+    paths.append(out_dir / "tip_path.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths

@@ -17,15 +17,21 @@ import numpy as np
 from tqdm import tqdm
 
 import twin
+from twin.measurement import Reference, TipMeasurement
+from twin.metrics import step_metrics, tendon_energy_j, tracking_metrics
 from twin.model import build_scene_spec
 from twin.params import TwinParams
-from twin.plots import plot_run
+from twin.plots import plot_run, plot_tracking
 from twin.record import RunRecorder, check_writable
-from twin.scenarios import Scenario, pulse_metrics
+from twin.scenarios import ClosedLoopScenario, Scenario, pulse_metrics
+from twin.sensors import make_sensor
 from twin.sim import Twin
 from twin.sma.hrnn import ThreePhaseNeurons
 
-__all__ = ["run_open_loop", "versions", "sigterm_as_interrupt"]
+__all__ = ["run_open_loop", "run_closed_loop", "versions", "sigterm_as_interrupt"]
+
+DEFAULT_CAMERA_RATE_HZ = 5.0
+"""The thesis' vision rate; docs/decisions.md has the cost measurement behind the default."""
 
 
 def versions() -> dict[str, str]:
@@ -135,3 +141,164 @@ def run_open_loop(
         plot_run(log, out_dir, f"{scenario.name}: {scenario.description}")
         rec.finish(summary)
     return rec.summary
+
+
+def run_closed_loop(
+    scenario: ClosedLoopScenario,
+    params: TwinParams,
+    out_dir: Path,
+    controller: Any,
+    *,
+    sensor: str = "camera",
+    camera_rate_hz: float = DEFAULT_CAMERA_RATE_HZ,
+    realism: bool = False,
+    video: bool = True,
+    seed: int = 0,
+    progress: bool | None = None,
+    neurons: ThreePhaseNeurons | None = None,
+) -> dict[str, Any]:
+    """Run ``scenario`` with ``controller`` closing the loop through ``sensor``.
+
+    Each control period: the sensor's measurement (held between camera frames) and the reference
+    go to ``controller.update``; its duty passes the :class:`SafetyGuard` (clamp, pair exclusion,
+    temperature limit, invalid-measurement hold) and drives the twin for one period. The controller
+    is any object with ``name``, ``reset()`` and ``update(t_s, measurement, reference)`` (the
+    ``controllers`` protocol); this module never imports ``controllers``.
+    """
+    from twin.io.safety import SafetyGuard
+    from twin.vision.render import WebcamRealism
+
+    check_writable(out_dir)
+    tw = Twin(params, neurons, seed=seed)
+    sensor_obj = make_sensor(
+        sensor,
+        tw,
+        camera_rate_hz=camera_rate_hz,
+        realism=WebcamRealism.typical() if realism else None,
+        video_path=out_dir / "cameras.mp4" if (video and sensor == "camera") else None,
+        seed=seed,
+    )
+    guard = SafetyGuard.from_params(params)
+    controller.reset()
+    n_periods = int(round(scenario.duration_s / tw.control_period_s))
+    attrs = {
+        "model_xml": build_scene_spec(params).to_xml(),
+        "params_json": json.dumps(params.to_dict()),
+        "scenario": scenario.name,
+        "controller": str(getattr(controller, "name", type(controller).__name__)),
+        "sensor": sensor,
+        "seed": seed,
+    }
+    summary: dict[str, Any] = {
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "controller": attrs["controller"],
+        "sensor": sensor,
+        "camera_rate_hz": camera_rate_hz if sensor == "camera" else None,
+        "seed": seed,
+        "complete": False,
+        "duration_s": 0.0,
+        "versions": versions(),
+        "reference_clipped_rows": scenario.clipped_rows,
+        **scenario.options,
+    }
+    show = sys.stderr.isatty() if progress is None else progress
+    controller_s: list[float] = []
+    wall0 = time.perf_counter()
+    try:
+        with sigterm_as_interrupt(), RunRecorder(out_dir, attrs) as rec:
+            rec.summary = summary
+            measurement = sensor_obj.measure()
+            rec.append(_closed_row(tw, measurement, scenario.reference_at(0.0), 0))
+            for _ in tqdm(range(n_periods), disable=not show, unit="step", desc=scenario.name):
+                t = tw.time_s
+                theta_ref, phi_ref = scenario.reference_at(t)
+                c0 = time.perf_counter()
+                duty = controller.update(t, measurement, Reference(theta_ref, phi_ref))
+                controller_s.append(time.perf_counter() - c0)
+                safe, flags = guard.apply(
+                    duty, t, tw.thermal.temperature_k, measurement_valid=measurement.valid
+                )
+                tw.step(safe)
+                measurement = sensor_obj.measure()
+                rec.append(_closed_row(tw, measurement, (theta_ref, phi_ref), flags))
+                summary["duration_s"] = tw.time_s
+            wall = time.perf_counter() - wall0
+            log = rec.arrays()
+            summary.update(
+                _closed_loop_metrics(scenario, params, log),
+                wall_time_s=wall,
+                real_time_factor=tw.time_s / wall if wall > 0 else float("inf"),
+                controller_time_ms_p99=float(np.percentile(controller_s, 99) * 1e3)
+                if controller_s
+                else 0.0,
+                safety_events=guard.summary(),
+                measurement_invalid_fraction=float(1.0 - np.mean(log["measurement_valid"])),
+            )
+            plot_run(log, out_dir, f"{scenario.name} ({attrs['controller']}, {sensor})")
+            plot_tracking(
+                log,
+                out_dir,
+                f"{scenario.name} ({attrs['controller']}, {sensor})",
+                params.tube.length_m,
+            )
+            rec.finish(summary)
+    finally:
+        sensor_obj.close()
+    return rec.summary
+
+
+def _closed_row(
+    tw: Twin, m: TipMeasurement, reference: tuple[float, float], flags: int
+) -> dict[str, Any]:
+    row = _row(tw)
+    row.update(
+        tip_measured_m=np.asarray(m.tip_m) if m.valid else None,
+        theta_measured_deg=math.degrees(m.theta_rad) if m.valid else None,
+        phi_measured_deg=math.degrees(m.phi_rad) if m.valid else None,
+        theta_ref_deg=math.degrees(reference[0]),
+        phi_ref_deg=math.degrees(reference[1]),
+        measurement_valid=int(m.valid),
+        safety_flags=int(flags),
+    )
+    return row
+
+
+def _closed_loop_metrics(
+    scenario: ClosedLoopScenario, params: TwinParams, log: dict[str, np.ndarray]
+) -> dict[str, Any]:
+    t = log["t_s"]
+    out: dict[str, Any] = {
+        "max_temperature_c": np.max(log["temperature_c"], axis=0).tolist(),
+        "energy_j": tendon_energy_j(
+            t,
+            log["current_a"],
+            log["fraction_austenite"],
+            params.tube.length_m,
+            params.tendon.area_m2,
+            params.sma.resistivity_martensite_ohm_m,
+            params.sma.resistivity_austenite_ohm_m,
+        ),
+    }
+    if scenario.step:
+        out.update(
+            step_metrics(
+                t,
+                log["theta_deg"],
+                log["phi_deg"],
+                float(log["theta_ref_deg"][-1]),
+                float(log["phi_ref_deg"][-1]),
+            )
+        )
+    if scenario.tracking_window_s is not None:
+        out.update(
+            tracking_metrics(
+                t,
+                log["theta_deg"],
+                log["phi_deg"],
+                log["theta_ref_deg"],
+                log["phi_ref_deg"],
+                scenario.tracking_window_s,
+            )
+        )
+    return out
