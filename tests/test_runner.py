@@ -120,3 +120,19 @@ def test_pulse_metrics_on_an_analytic_first_order_rise():
     assert m["peak_bend_deg"] == pytest.approx(60, rel=1e-3)
     assert m["residual_bend_deg"] == pytest.approx(10, abs=0.01)
     assert m["peak_temperature_k_per_cycle"] == [pytest.approx(347, abs=0.01)]
+
+
+def test_same_seed_gives_bit_identical_log_arrays(tmp_path):
+    csv = write_csv(tmp_path / "in.csv", ["0,0.7,0,0.2,0", "1.5,0,0.4,0,0.9", "3.0,0,0,0,0"])
+    logs = []
+    for k in range(2):
+        run_open_loop(
+            get_scenario("open-loop", input_path=csv),
+            TwinParams(),
+            tmp_path / f"run{k}",
+            seed=5,
+            neurons=small_material(),
+        )
+        logs.append(read_log(tmp_path / f"run{k}" / "log.h5")[0])
+    for name in LOG_COLUMNS:
+        assert np.array_equal(logs[0][name], logs[1][name], equal_nan=True), name
