@@ -85,42 +85,61 @@ def pulse_scenario(name: str, current_a: float, duration_s: float | None = None)
     )
 
 
-def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read ``t_s, xz+, xz-, yz+, yz-`` rows; returns (times (n,), duties (n, 4)).
+def read_time_table(
+    path: Path,
+    header: list[str],
+    what: str,
+    check_row: Callable[[list[float]], str | None] = lambda values: None,
+) -> np.ndarray:
+    """Rows of numbers under ``header`` with a strictly increasing first column (time [s]).
 
-    Raises :class:`InvalidInput` naming the file and line for a wrong header, non-numeric or
-    non-finite values, duties outside [0, 1], or times that do not increase.
+    Raises :class:`InvalidInput` naming the file and line for an unreadable file, a wrong header, a
+    wrong column count, non-numeric or non-finite values, times that do not increase, or a row that
+    ``check_row`` rejects (it returns the reason, or None).
     """
-    expected = ["t_s", *TENDON_NAMES]
     try:
         with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
     except OSError as exc:
-        raise InvalidInput(f"cannot read input file {path}: {exc.strerror}") from exc
-    if not rows or [c.strip() for c in rows[0]] != expected:
-        raise InvalidInput(f"{path}:1: header must be {', '.join(expected)}")
-    times: list[float] = []
-    duties: list[list[float]] = []
+        raise InvalidInput(f"cannot read {what} file {path}: {exc.strerror}") from exc
+    if not rows or [c.strip() for c in rows[0]] != header:
+        raise InvalidInput(f"{path}:1: header must be {', '.join(header)}")
+    data: list[list[float]] = []
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
-        if len(row) != 5:
-            raise InvalidInput(f"{path}:{lineno}: expected 5 columns, got {len(row)}")
+        if len(row) != len(header):
+            raise InvalidInput(f"{path}:{lineno}: expected {len(header)} columns, got {len(row)}")
         try:
             values = [float(c) for c in row]
         except ValueError:
             raise InvalidInput(f"{path}:{lineno}: non-numeric value in {row}") from None
         if not all(math.isfinite(v) for v in values):
             raise InvalidInput(f"{path}:{lineno}: NaN or infinite value in {row}")
-        if any(not 0.0 <= v <= 1.0 for v in values[1:]):
-            raise InvalidInput(f"{path}:{lineno}: duties must be in [0, 1], got {values[1:]}")
-        if times and values[0] <= times[-1]:
+        reason = check_row(values)
+        if reason:
+            raise InvalidInput(f"{path}:{lineno}: {reason}")
+        if data and values[0] <= data[-1][0]:
             raise InvalidInput(f"{path}:{lineno}: time {values[0]} does not increase")
-        times.append(values[0])
-        duties.append(values[1:])
-    if not times:
+        data.append(values)
+    if not data:
         raise InvalidInput(f"{path}: no data rows")
-    return np.asarray(times), np.asarray(duties)
+    return np.asarray(data)
+
+
+def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read ``t_s, xz+, xz-, yz+, yz-`` rows; returns (times (n,), duties (n, 4)).
+
+    Duties outside [0, 1] are rejected (see :func:`read_time_table` for the other checks).
+    """
+
+    def check(values: list[float]) -> str | None:
+        if any(not 0.0 <= v <= 1.0 for v in values[1:]):
+            return f"duties must be in [0, 1], got {values[1:]}"
+        return None
+
+    table = read_time_table(path, ["t_s", *TENDON_NAMES], "input", check)
+    return table[:, 0], table[:, 1:]
 
 
 def open_loop_scenario(path: Path, duration_s: float | None = None) -> Scenario:
@@ -339,38 +358,16 @@ def circle_scenario(
 def read_waypoints_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Rows ``t_s, theta_deg, phi_deg`` -> (t, theta_deg, phi_deg, rows clipped to 90 deg).
 
-    Raises :class:`InvalidInput` naming file and line for a wrong header, non-numeric or non-finite
-    values, a negative theta, or times that do not increase. theta above the reachable 90 deg is
-    clipped and counted (the summary reports it).
+    A negative theta is rejected (see :func:`read_time_table` for the other checks); theta above the
+    reachable 90 deg is clipped and counted (the summary reports it).
     """
-    expected = ["t_s", "theta_deg", "phi_deg"]
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except OSError as exc:
-        raise InvalidInput(f"cannot read waypoints file {path}: {exc.strerror}") from exc
-    if not rows or [c.strip() for c in rows[0]] != expected:
-        raise InvalidInput(f"{path}:1: header must be {', '.join(expected)}")
-    data: list[list[float]] = []
-    for lineno, row in enumerate(rows[1:], start=2):
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != 3:
-            raise InvalidInput(f"{path}:{lineno}: expected 3 columns, got {len(row)}")
-        try:
-            values = [float(c) for c in row]
-        except ValueError:
-            raise InvalidInput(f"{path}:{lineno}: non-numeric value in {row}") from None
-        if not all(math.isfinite(v) for v in values):
-            raise InvalidInput(f"{path}:{lineno}: NaN or infinite value in {row}")
-        if values[1] < 0:
-            raise InvalidInput(f"{path}:{lineno}: theta_deg {values[1]} is negative")
-        if data and values[0] <= data[-1][0]:
-            raise InvalidInput(f"{path}:{lineno}: time {values[0]} does not increase")
-        data.append(values)
-    if len(data) < 2:
+
+    def check(values: list[float]) -> str | None:
+        return f"theta_deg {values[1]} is negative" if values[1] < 0 else None
+
+    arr = read_time_table(path, ["t_s", "theta_deg", "phi_deg"], "waypoints", check)
+    if len(arr) < 2:
         raise InvalidInput(f"{path}: needs at least two waypoints")
-    arr = np.asarray(data)
     clipped = int(np.sum(arr[:, 1] > THETA_REACHABLE_DEG))
     return arr[:, 0], np.minimum(arr[:, 1], THETA_REACHABLE_DEG), arr[:, 2], clipped
 
