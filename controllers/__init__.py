@@ -26,9 +26,9 @@ from controllers.pid import (
     PidController,
     PidGains,
     PlanePid,
-    tune,
 )
 from controllers.registry import controller_names, make_controller, register
+from controllers.tuning import tune
 
 __all__ = [
     "Controller",

@@ -10,16 +10,18 @@ import pytest
 from controllers.controller import ControllerFlag
 from controllers.pid import (
     THESIS_GAINS,
-    Fopdt,
     PidController,
     PidGains,
     PlanePid,
+    temperature_feedforward,
+)
+from controllers.tuning import (
+    Fopdt,
     TuningCost,
     identify_fopdt,
     max_sensitivity,
     plane_plant,
     simulate_step,
-    temperature_feedforward,
     thermal_surrogate_plant,
     tune,
     ziegler_nichols,
