@@ -146,6 +146,15 @@ class Twin:
             if params.loop.coupling == "motor"
             else min(params.loop.hrnn_update_steps, self._substeps)
         )
+        self._spring = params.loop.coupling == "spring"
+        self._max_step_k = params.loop.max_temperature_step_k
+        # views into MuJoCo's buffers, which never move (attribute access builds a new view)
+        self._ten_length = self.data.ten_length
+        self._qpos = self.data.qpos
+        self._qvel = self.data.qvel
+        self._warnings = self.data.warning.number
+        self._stiffness = self.model.tendon_stiffness
+        self._lengthspring = self.model.tendon_lengthspring
         mujoco.mj_forward(self.model, self.data)
         self._straight_length_m = self.data.ten_length.copy()
         self.reset(seed)
@@ -158,6 +167,7 @@ class Twin:
         rng = np.random.default_rng(self.seed)
         neurons, self.prestrain = scattered_neurons(self.base_neurons, self.params, rng)
         self.hrnn = ThreePhaseHRNN(neurons, "series")
+        self._phases_before = np.empty_like(self.hrnn._phases())
         self.thermal.reset()
         mujoco.mj_resetData(self.model, self.data)
         ambient = np.full(len(TENDON_NAMES), self.params.thermal.ambient_temperature_k)
@@ -166,9 +176,12 @@ class Twin:
         self.duty = np.zeros(4)
         self.current_a = np.zeros(4)
         self._current_squared = np.zeros(4)
+        # thermal (a, g (1 - a) j) per update length, kept while j is held (one step() call)
+        self._drives: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.stress_pa = np.zeros(4)
         self._apply_coupling()
         mujoco.mj_forward(self.model, self.data)
+        self._begin_updates()
         self._update_hrnn(0.0)
         self._settle_straight()
 
@@ -187,63 +200,112 @@ class Twin:
         """Tendon strains from MuJoCo's tendon lengths: eps = eps_p + (l - l_straight) / L."""
         return self.prestrain + (self.data.ten_length - self._straight_length_m) / self._length_m
 
+    def _begin_updates(self) -> None:
+        """Start a run of :meth:`_update_hrnn` calls that own the HRNN and the tendon springs.
+
+        Within the run the linearisation of the present HRNN state is kept (``_lin``) instead of
+        recomputed, and the springs are rewritten only when it changed; each :meth:`step` starts
+        a new run, so a change made to ``hrnn`` or ``model`` between steps is picked up exactly
+        as before.
+        """
+        self._lin = self.hrnn._linearise()
+        self._coupling_stale = True
+
     def _update_hrnn(self, dt_s: float) -> None:
         if dt_s > 0.0:
-            self.thermal.step(self._current_squared, dt_s)
-        temperature = self.thermal.temperature_k
-        strain = self.strain()
+            drive = self._drives.get(dt_s)
+            if drive is None:  # once per step() and update length: j is held over the step
+                a_row, gain_row = self.thermal._zoh_rows(dt_s)
+                drive = self._drives[dt_s] = (a_row, self._current_squared[:, None] * gain_row)
+            temperature = self.thermal._advance_drive(*drive)
+        else:
+            temperature = self.thermal.temperature_k
+        strain = self.prestrain + (self._ten_length - self._straight_length_m) / self._length_m
         previous = self._temperature_hrnn_k
-        step_k = self.params.loop.max_temperature_step_k
-        d_temperature = float(np.max(np.abs(temperature - previous)))
-        c, x = self.hrnn.linearisation()
-        d_stress = float(np.max(np.abs(np.maximum((strain - x) / c, 0.0) - self.stress_pa)))
+        step_k = self._max_step_k
+        d_temp = temperature - previous
+        # max |.| over the four tendons in Python floats: the same numbers, a third of np.max's cost
+        d_temperature = max(map(abs, d_temp.tolist()))
+        c, x = self._lin
+        sigma = np.maximum((strain - x) / c, 0.0)
+        d_stress = max(map(abs, (sigma - self.stress_pa).tolist()))
         if d_temperature < step_k and d_stress < STRESS_TOLERANCE_PA:
             # Inputs unchanged: hold the network. Updating the sigmoid neurons again at the same
             # input moves their state on (3.12 is a relay only in the limit chi -> inf), so the
             # result would depend on the update rate; the PCB scheme updates per input change too.
-            self._apply_coupling()
+            if self._coupling_stale or not self._spring:
+                self._couple(c, x, strain)
             return
         n_sub = max(1, math.ceil(d_temperature / step_k))
+        predictor = sigma
         for k in range(1, n_sub + 1):
-            sigma = self._implicit_update(strain, previous + (temperature - previous) * (k / n_sub))
-        self._temperature_hrnn_k = temperature.copy()
+            t = previous + d_temp * (k / n_sub)
+            sigma, predictor = self._implicit_update(strain, t[:, None], predictor)
+        self._temperature_hrnn_k = temperature
         self.stress_pa = sigma
-        self._apply_coupling()
+        c, x = self._lin
+        self._couple(c, x, strain)
 
-    def _implicit_update(self, strain: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
+    def _implicit_update(
+        self, strain: np.ndarray, temperature_k: np.ndarray, sigma0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One HRNN update whose stress is consistent with the strain it produces.
 
-        Predictor: the stress of the present linearisation. If the updated network gives a stress
-        more than ``STRESS_TOLERANCE_PA`` away (the wire is nearly strain-controlled, e.g. all four
-        tendons heated against the axially rigid tube), the explicit sigma(k-1) loop would chatter
-        between martensite and austenite (equations.md 2); the update is then redone from the same
-        state with the stress found by bisection on r(sigma) = sigma - (eps - X(sigma)) / C(sigma),
-        which increases with sigma.
+        Predictor: ``sigma0``, the stress of the present linearisation ``_lin``. If the updated
+        network gives a stress more than ``STRESS_TOLERANCE_PA`` away (the wire is nearly
+        strain-controlled, e.g. all four tendons heated against the axially rigid tube), the
+        explicit sigma(k-1) loop would chatter between martensite and austenite (equations.md 2);
+        the update is then redone from the same state with the stress found by bisection on
+        r(sigma) = sigma - (eps - X(sigma)) / C(sigma), which increases with sigma.
+
+        Args:
+            strain: Tendon strains (4,).
+            temperature_k: Temperatures, shape (4, 1) (the neuron axis added).
+            sigma0: The predictor (4,).
+
+        Returns:
+            The stress used and the predictor of the next update, max(0, (eps - X) / C) at the
+            new state (whose linearisation is left in ``_lin``).
         """
         hrnn = self.hrnn
-        c, x = hrnn.linearisation()
-        sigma0 = np.maximum((strain - x) / c, 0.0)
-        before = hrnn.state
-        hrnn.update(sigma0, temperature_k)
-        c, x = hrnn.linearisation()
+        phases, before = hrnn._phases(), self._phases_before
+        np.copyto(before, phases)
+        hrnn._advance(sigma0[:, None], temperature_k)
+        self._lin = c, x = hrnn._linearise()
         sigma1 = np.maximum((strain - x) / c, 0.0)
+        if not max(map(abs, (sigma1 - sigma0).tolist())) > STRESS_TOLERANCE_PA:
+            return sigma0, sigma1
+        # the series update leaves sigma_neuron_pa alone: restoring f_M+ and f_A restores it all
         bad = np.abs(sigma1 - sigma0) > STRESS_TOLERANCE_PA
-        if not np.any(bad):
-            return sigma0
         lo = np.where(bad, 0.0, sigma0)
         hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
         for _ in range(BISECTION_STEPS):
             mid = 0.5 * (lo + hi)
-            hrnn.set_state(before)
-            hrnn.update(mid, temperature_k)
-            c, x = hrnn.linearisation()
+            np.copyto(phases, before)
+            hrnn._advance(mid[:, None], temperature_k)
+            c, x = hrnn._linearise()
             high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
             hi = np.where(bad & high, mid, hi)
             lo = np.where(bad & ~high, mid, lo)
         sigma = 0.5 * (lo + hi)
-        hrnn.set_state(before)
-        hrnn.update(sigma, temperature_k)
-        return sigma
+        np.copyto(phases, before)
+        hrnn._advance(sigma[:, None], temperature_k)
+        self._lin = c, x = hrnn._linearise()
+        return sigma, np.maximum((strain - x) / c, 0.0)
+
+    def _couple(self, c: np.ndarray, x: np.ndarray, strain: np.ndarray) -> None:
+        """Write the coupling of linearisation (c, x) at ``strain`` into MuJoCo (see the module)."""
+        if self._spring:
+            self._stiffness[:] = self._area_m2 / (c * self._length_m)
+            if self._coupling_stale:  # nothing else writes it within a run of updates
+                self._lengthspring[:, 0] = 0.0
+            self._lengthspring[:, 1] = self._straight_length_m - self._length_m * (
+                self.prestrain - x
+            )
+            self._coupling_stale = False
+        else:
+            sigma = np.maximum((strain - x) / c, 0.0)
+            self.data.ctrl[:] = sigma * self._area_m2
 
     def _apply_coupling(self) -> None:
         c, x = self.hrnn.linearisation()
@@ -296,14 +358,19 @@ class Twin:
             self.duty = np.minimum(self._current_squared / i_max**2, 1.0)
         h = self.params.sim.timestep_s
         start = float(self.data.time)
+        model, data = self.model, self.data
+        self._begin_updates()
+        self._drives.clear()
         done = 0
         while done < self._substeps:
             n = min(self._hrnn_every, self._substeps - done)
-            mujoco.mj_step(self.model, self.data, n)
+            mujoco.mj_step(model, data, n)
             done += n
             self._update_hrnn(n * h)
-        check_state(self.model, self.data, since_s=start)
-        flush_subnormal_velocities(self.data)
+        # check_state's verdict, cheaply: a finite sum means finite entries (NaN and inf spread)
+        if self._warnings.any() or not math.isfinite(self._qpos.sum() + self._qvel.sum()):
+            check_state(model, data, since_s=start)
+        flush_subnormal_velocities(data)
 
     # -- state -------------------------------------------------------------------------------
 

@@ -169,6 +169,7 @@ class TwoLagThermal:
         self._gains = np.array([p.gain_fast_k_a2, p.gain_slow_k_a2])
         self._taus = np.array([p.time_constant_fast_s, p.time_constant_slow_s])
         self._modes = np.zeros((self.n, 2))
+        self._zoh_cache: dict[float, tuple[FloatArray, FloatArray]] = {}
 
     # state ------------------------------------------------------------------------------------
     @property
@@ -231,11 +232,32 @@ class TwoLagThermal:
         """
         j = _as_vector(current_squared_a2, self.n, "current squared", "A^2")
         _check_range(j, 0.0, math.inf, "current squared", "A^2")
-        dt = _check_dt(dt_s)
-        a = np.exp(-dt / self._taus)
-        one_minus_a = -np.expm1(-dt / self._taus)
-        self._modes = self._modes * a[None, :] + j[:, None] * (self._gains * one_minus_a)[None, :]
-        return self.temperature_k
+        return self._advance(j, _check_dt(dt_s))
+
+    def _advance(self, current_squared_a2: FloatArray, dt_s: float) -> FloatArray:
+        """:meth:`step` without its checks (``j`` of shape (n,), finite and >= 0, ``dt_s`` >= 0)."""
+        a_row, gain_row = self._zoh_rows(dt_s)
+        return self._advance_drive(a_row, current_squared_a2[:, None] * gain_row)
+
+    def _zoh_rows(self, dt_s: float) -> tuple[FloatArray, FloatArray]:
+        """``(a_k, g_k (1 - a_k))`` as (1, 2) rows for the step ``dt_s``, computed once per step."""
+        hit = self._zoh_cache.get(dt_s)
+        if hit is None:
+            a = np.exp(-dt_s / self._taus)
+            one_minus_a = -np.expm1(-dt_s / self._taus)
+            hit = (a[None, :], (self._gains * one_minus_a)[None, :])
+            if len(self._zoh_cache) < 64:
+                self._zoh_cache[dt_s] = hit
+        return hit
+
+    def _advance_drive(self, a_row: FloatArray, drive: FloatArray) -> FloatArray:
+        """The exact update ``z <- a z + drive`` with ``drive = g (1 - a) j`` of shape (n, 2)
+        (the Twin's hot loop keeps it while ``j`` and the step stay); returns ``temperature_k``."""
+        modes = self._modes * a_row
+        modes += drive
+        self._modes = modes
+        # T_ambient + z_1 + z_2 (the sum of two terms, as rise_k's sum over the modes)
+        return self.params.ambient_temperature_k + (modes[:, 0] + modes[:, 1])
 
     def step_duty(self, duty: ArrayLike, dt_s: float) -> FloatArray:
         """Advance with PWM duty ``u`` in [0, 1] per tendon (mean ``i^2 = u i_max^2``)."""

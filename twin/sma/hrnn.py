@@ -355,14 +355,52 @@ class ThreePhaseHRNN:
             + self._wd2 * self._inv_em
             + self._wa2 * (self._inv_em + self._dinv)
         )
-        self.f_m = np.ones(shape)
-        self.f_a = np.zeros(shape)
+        # One buffer for x_A (derived, written by linearisation), f_M+ and f_A, so the hot loop
+        # sums both outputs with one einsum and saves/restores both phases with one copy.
+        self._state = np.zeros((3, *shape))
+        self._state[1] = 1.0
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
-        self._b1 = np.empty(shape)
-        self._b2 = np.empty(shape)
-        self._b3 = np.empty(shape)
+        self._dt = np.empty(shape)
+        self._z = np.empty((3, *shape))  # z_f/2, z_r/2, chi_a (T - T_f)/2: one tanh for all
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """Views of the buffers used by the hot loop, looked up once (rebuilt on unpickling)."""
+        state, z = self._state, self._z
+        self._views = (state, state[1], state[2], state[1:], state[:2], z, z[0], z[1], z[2], z[1:])
+
+    def __getstate__(self) -> dict[str, Any]:
+        d = self.__dict__.copy()
+        del d["_views"]  # views would come back as independent copies
+        return d
+
+    def __setstate__(self, d: dict[str, Any]) -> None:
+        self.__dict__.update(d)
+        self._bind_views()
 
     # -- state ---------------------------------------------------------------------------------
+
+    @property
+    def f_m(self) -> np.ndarray:
+        """f_M+ per neuron (the state itself: write in place, or assign to copy values in)."""
+        return self._state[1]
+
+    @f_m.setter
+    def f_m(self, value: Any) -> None:
+        self._state[1][...] = value
+
+    @property
+    def f_a(self) -> np.ndarray:
+        """f_A per neuron (the state itself: write in place, or assign to copy values in)."""
+        return self._state[2]
+
+    @f_a.setter
+    def f_a(self, value: Any) -> None:
+        self._state[2][...] = value
+
+    def _phases(self) -> np.ndarray:
+        """(f_M+, f_A) stacked, shape (2, *neuron shape): a view of the state (hot loop)."""
+        return self._views[3]
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -477,32 +515,40 @@ class ThreePhaseHRNN:
             s: np.ndarray = self.sigma_neuron_pa
         else:
             s = self._batch_values("stress_pa", stress_pa)[..., None]
-        dt, zf, zr = self._b1, self._b2, self._b3
+        self._advance(s, t)
+
+    def _advance(self, s: np.ndarray, t: np.ndarray) -> None:
+        """The arithmetic of :meth:`update` without its checks (the Twin's hot loop).
+
+        Args:
+            s: Stresses [Pa] broadcastable to the neuron shape (tendon axis first, then a
+                length-1 neuron axis), already finite.
+            t: Temperatures [K], the same layout.
+        """
+        _, f_m, f_a, phases, _, z, zf, zr, za, tail = self._views
+        dt = self._dt
         np.subtract(t, self._tf, out=dt)
         # sigma_f = s0 + a_f (T - T_f) f_A(k-1)   (3.17)
         np.multiply(dt, self._af, out=zf)
-        zf *= self.f_a
+        zf *= f_a
         zf += self._s0
         # z_f/2 = chi_m (sigma - sigma_f) / 2; z_r/2 = z_f/2 + chi_m Delta sigma / 2   (3.12, 3.18)
         np.subtract(s, zf, out=zf)
         zf *= self._half_chi_m
         np.add(zf, self._half_chi_width, out=zr)
+        # z_a/2 = chi_a (T - T_f) / 2   (3.13 with T_r = T_f)
+        np.multiply(dt, self._half_chi_a, out=za)
         # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
-        np.tanh(zf, out=zf)
-        np.tanh(zr, out=zr)
+        np.tanh(z, out=z)
         # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f) = (1 + t_f + f_M+(k-1) (t_r - t_f)) / 2
         zr -= zf
-        zr *= self.f_m
+        zr *= f_m
         zr += zf
-        zr += 1.0
-        np.multiply(zr, 0.5, out=self.f_m)
-        np.minimum(self.f_m, 1.0, out=self.f_m)
-        np.maximum(self.f_m, 0.0, out=self.f_m)
-        # f_A(k) = S(chi_a (T - T_f))   (3.13 with T_r = T_f)
-        dt *= self._half_chi_a
-        np.tanh(dt, out=dt)
-        dt += 1.0
-        np.multiply(dt, 0.5, out=self.f_a)
+        # f_M+(k) = (1 + (...)) / 2 and f_A(k) = (1 + t_a) / 2 together
+        tail += 1.0
+        np.multiply(tail, 0.5, out=phases)
+        np.minimum(f_m, 1.0, out=f_m)
+        np.maximum(f_m, 0.0, out=f_m)
 
     # -- outputs -------------------------------------------------------------------------------
 
@@ -534,13 +580,21 @@ class ThreePhaseHRNN:
         C = sum w^2 / Eeff_i (+ w_M+^2/E_M + w_A^2/E_A of the fixed neurons) [1/Pa] and
         X = eps_T (sum w^2 x_M+,i + w_M+^2), from (3.19) and (3.23).
         """
-        x_a = self._b1
-        np.multiply(self.f_m, self.f_a, out=x_a)
-        np.subtract(self.f_a, x_a, out=x_a)  # x_A = (1 - f_M+) f_A
-        # sum w^2 (1/E_M + x_A (1/E_A - 1/E_M)) with sum w^2 precomputed
-        c = self._c_const + self._dinv * np.einsum("...i,...i->...", self._w2, x_a)
-        x = self._eps_t * (np.einsum("...i,...i->...", self._w2, self.f_m) + self._wd2)
+        c, x = self._linearise()
         return np.asarray(c), np.asarray(x)
+
+    def _linearise(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`linearisation` for the hot loop (numpy scalars, not 0-d arrays, for 1-d nets)."""
+        state, f_m, f_a, _, head = self._views[:5]
+        x_a = state[0]
+        np.multiply(f_m, f_a, out=x_a)
+        np.subtract(f_a, x_a, out=x_a)  # x_A = (1 - f_M+) f_A
+        # sum w^2 x_A and sum w^2 f_M+ in one pass over the stacked (x_A, f_M+)
+        sums = np.einsum("...i,...i->...", self._w2, head)
+        # sum w^2 (1/E_M + x_A (1/E_A - 1/E_M)) with sum w^2 precomputed
+        c = self._c_const + self._dinv * sums[0]
+        x = self._eps_t * (sums[1] + self._wd2)
+        return c, x
 
     def strain(self, stress_pa: Any) -> np.ndarray:
         """Series output (3.19) + (3.23): tendon strain at stress ``stress_pa`` [Pa]."""
