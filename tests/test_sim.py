@@ -2,6 +2,7 @@
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -162,3 +163,310 @@ def test_steady_bend_agrees_with_quasi_static_pcb_scheme(material, active, passi
     theta_twin_deg, theta_pcb_deg = np.degrees(theta_twin), np.degrees(theta_pcb)
     assert np.max(theta_pcb_deg) > 30  # the cycle bends the tube substantially
     np.testing.assert_allclose(theta_twin_deg, theta_pcb_deg, atol=1.5)
+
+
+# --------------------------------------------------------------------------------------------
+# The optimised loop against the loop as first written (issue 4: speed without other changes)
+# --------------------------------------------------------------------------------------------
+
+
+class ReferenceLoop:
+    """The Twin loop as first written (commit 784d0ce), on public APIs only: every HRNN update
+    recomputes the linearisation, validates its inputs and rewrites the springs. It drives a
+    Twin's own model, data, network and thermal model, so both share everything but the loop."""
+
+    def __init__(self, tw: Twin) -> None:
+        self.tw = tw
+
+    def reset(self, seed: int) -> None:
+        from twin.sim import scattered_neurons
+
+        tw, p = self.tw, self.tw.params
+        neurons, tw.prestrain = scattered_neurons(tw.base_neurons, p, np.random.default_rng(seed))
+        tw.hrnn = ThreePhaseHRNN(neurons, "series")
+        tw.thermal.reset()
+        mujoco.mj_resetData(tw.model, tw.data)
+        ambient = np.full(4, p.thermal.ambient_temperature_k)
+        install_prestrain(tw.hrnn, tw.prestrain, ambient, p.tendon.pretension_pa)
+        self.temperature_hrnn_k = ambient.copy()
+        tw.stress_pa = np.zeros(4)
+        self.apply_coupling()
+        mujoco.mj_forward(tw.model, tw.data)
+        self.update_hrnn(0.0, np.zeros(4))
+        for _ in range(0, round(1.0 / p.sim.timestep_s), tw._hrnn_every):
+            mujoco.mj_step(tw.model, tw.data, tw._hrnn_every)
+            self.update_hrnn(0.0, np.zeros(4))
+        tw.data.time = 0.0
+
+    def strain(self) -> np.ndarray:
+        tw = self.tw
+        return tw.prestrain + (tw.data.ten_length - tw._straight_length_m) / tw._length_m
+
+    def update_hrnn(self, dt_s: float, current_squared: np.ndarray) -> None:
+        tw = self.tw
+        if dt_s > 0.0:
+            tw.thermal.step(current_squared, dt_s)
+        temperature = tw.thermal.temperature_k
+        strain = self.strain()
+        previous = self.temperature_hrnn_k
+        step_k = tw.params.loop.max_temperature_step_k
+        d_temperature = float(np.max(np.abs(temperature - previous)))
+        c, x = tw.hrnn.linearisation()
+        d_stress = float(np.max(np.abs(np.maximum((strain - x) / c, 0.0) - tw.stress_pa)))
+        if d_temperature < step_k and d_stress < 2e6:
+            self.apply_coupling()
+            return
+        n_sub = max(1, math.ceil(d_temperature / step_k))
+        for k in range(1, n_sub + 1):
+            sigma = self.implicit_update(strain, previous + (temperature - previous) * (k / n_sub))
+        self.temperature_hrnn_k = temperature.copy()
+        tw.stress_pa = sigma
+        self.apply_coupling()
+
+    def implicit_update(self, strain: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
+        hrnn = self.tw.hrnn
+        c, x = hrnn.linearisation()
+        sigma0 = np.maximum((strain - x) / c, 0.0)
+        before = hrnn.state
+        hrnn.update(sigma0, temperature_k)
+        c, x = hrnn.linearisation()
+        sigma1 = np.maximum((strain - x) / c, 0.0)
+        bad = np.abs(sigma1 - sigma0) > 2e6
+        if not np.any(bad):
+            return sigma0
+        lo = np.where(bad, 0.0, sigma0)
+        hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
+        for _ in range(24):
+            mid = 0.5 * (lo + hi)
+            hrnn.set_state(before)
+            hrnn.update(mid, temperature_k)
+            c, x = hrnn.linearisation()
+            high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
+            hi = np.where(bad & high, mid, hi)
+            lo = np.where(bad & ~high, mid, lo)
+        sigma = 0.5 * (lo + hi)
+        hrnn.set_state(before)
+        hrnn.update(sigma, temperature_k)
+        return sigma
+
+    def apply_coupling(self) -> None:
+        tw = self.tw
+        c, x = tw.hrnn.linearisation()
+        if tw.params.loop.coupling == "spring":
+            tw.model.tendon_stiffness[:] = tw._area_m2 / (c * tw._length_m)
+            tw.model.tendon_lengthspring[:, 0] = 0.0
+            tw.model.tendon_lengthspring[:, 1] = tw._straight_length_m - tw._length_m * (
+                tw.prestrain - x
+            )
+        else:
+            tw.data.ctrl[:] = np.maximum((self.strain() - x) / c, 0.0) * tw._area_m2
+
+    def step(self, duty: np.ndarray | None = None, current_a: np.ndarray | None = None) -> None:
+        tw = self.tw
+        i_max = tw.params.thermal.max_current_a
+        j = duty * i_max**2 if duty is not None else current_a**2  # type: ignore[operator]
+        h, done = tw.params.sim.timestep_s, 0
+        while done < tw._substeps:
+            n = min(tw._hrnn_every, tw._substeps - done)
+            mujoco.mj_step(tw.model, tw.data, n)
+            done += n
+            self.update_hrnn(n * h, j)
+
+
+def loop_log(tw: Twin) -> np.ndarray:
+    """Everything the loop leaves behind after a step, as one row."""
+    return np.concatenate(
+        [
+            tw.data.qpos,
+            tw.data.qvel,
+            tw.data.ctrl,
+            tw.stress_pa,
+            tw.thermal.temperature_k,
+            tw.hrnn.f_m.ravel(),
+            tw.hrnn.f_a.ravel(),
+            tw.model.tendon_stiffness,
+            tw.model.tendon_lengthspring.ravel(),
+        ]
+    )
+
+
+def pulse_inputs(period_s: float, seconds: float, cycle_s: float = 10.0, current_a: float = 0.28):
+    """Constant-current square pulses on xz+ (50 % on, like ``pulse-fast``), one per period."""
+    n = int(round(seconds / period_s))
+    on = [(k * period_s) % cycle_s < 0.5 * cycle_s for k in range(n)]
+    return [("current_a", np.array([current_a if o else 0.0, 0.0, 0.0, 0.0])) for o in on]
+
+
+def random_duty_inputs(period_s: float, seconds: float, seed: int = 11, hold: int = 25):
+    """Random duties on all four tendons, a new draw every ``hold`` periods."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(0, 1, 4)
+    out = []
+    for k in range(int(round(seconds / period_s))):
+        if k % hold == 0:
+            u = rng.uniform(0, 1, 4)
+        out.append(("duty", u.copy()))
+    return out
+
+
+LOOP_SCENARIOS = {
+    "pulse": lambda period: pulse_inputs(period, 8.0, cycle_s=4.0),
+    "random": lambda period: random_duty_inputs(period, 6.0),
+    # all four heated against the axially rigid chain: the bisection branch
+    "full": lambda period: [("duty", np.ones(4))] * int(round(3.0 / period)),
+}
+
+
+@pytest.mark.parametrize("scenario", sorted(LOOP_SCENARIOS))
+def test_optimised_loop_matches_the_first_loop_bit_for_bit(scenario):
+    """The default material and scatter: every state the loop touches, after every period."""
+    fast, slow = Twin(PARAMS, seed=0), Twin(PARAMS, seed=0)
+    ref = ReferenceLoop(slow)
+    ref.reset(0)
+    assert np.array_equal(loop_log(fast), loop_log(slow))
+    for k, (kind, u) in enumerate(LOOP_SCENARIOS[scenario](fast.control_period_s)):
+        fast.step(**{kind: u})
+        ref.step(**{kind: u})
+        a, b = loop_log(fast), loop_log(slow)
+        assert np.array_equal(a, b), f"period {k}: max difference {np.max(np.abs(a - b))}"
+    assert fast.time_s == slow.data.time
+
+
+def test_optimised_motor_coupling_matches_the_first_loop_bit_for_bit(material):
+    params = PARAMS.replace(loop={"coupling": "motor"})
+    fast, slow = Twin(params, material, seed=2), Twin(params, material, seed=2)
+    ref = ReferenceLoop(slow)
+    ref.reset(2)
+    for kind, u in random_duty_inputs(fast.control_period_s, 1.0, seed=3, hold=10):
+        fast.step(**{kind: u})
+        ref.step(**{kind: u})
+        assert np.array_equal(loop_log(fast), loop_log(slow))
+
+
+def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(material):
+    """The cached linearisation lives within one step: a change made between steps is used."""
+    fast, slow = Twin(PARAMS, material, seed=0), Twin(PARAMS, material, seed=0)
+    ref = ReferenceLoop(slow)
+    ref.reset(0)
+    for tw in (fast, slow):
+        tw.hrnn.f_m[...] *= 0.5  # half the detwinned martensite gone, written in place
+        tw.model.tendon_lengthspring[:, 0] = 1e-3
+    fast.step(np.array([0.5, 0.0, 0.0, 0.0]))
+    ref.step(np.array([0.5, 0.0, 0.0, 0.0]))
+    assert np.array_equal(loop_log(fast), loop_log(slow))
+
+
+# Recorded with the loop of commit 784d0ce (before the speed work) on the default material,
+# seed 0: tip [m] and stresses [Pa] at t = 5, 10, 15, 20 s.
+RECORDED_PULSE = [
+    (
+        0.026372241008110565,
+        8.140543089075676e-05,
+        0.12843983821678204,
+        73155522.67285804,
+        34647746.93847632,
+        9423296.48111474,
+        9305684.860032843,
+    ),
+    (
+        0.019862735487096453,
+        8.185258837069667e-05,
+        0.12999789082397387,
+        28470333.831102863,
+        0.0,
+        9448751.074227521,
+        9330971.870728133,
+    ),
+    (
+        0.03033523453285294,
+        8.105000846908457e-05,
+        0.12726188139083608,
+        79377106.0455368,
+        34920596.46069024,
+        9403309.692247448,
+        9285679.246403156,
+    ),
+    (
+        0.022187294984348824,
+        8.170088888425272e-05,
+        0.12949518090371545,
+        31879647.625196446,
+        0.0,
+        9440252.407914229,
+        9322466.848299952,
+    ),
+]
+RECORDED_RANDOM = [
+    (
+        0.006582324448750741,
+        0.0008798580789874506,
+        0.13177828540816955,
+        68168291.86943227,
+        58856934.93333935,
+        58460294.06228527,
+        57201295.1171358,
+    ),
+    (
+        -0.00430841716020966,
+        0.004345763514906549,
+        0.13181189624889036,
+        63654391.02256432,
+        69779089.39438143,
+        70422330.71692929,
+        64235112.8049681,
+    ),
+    (
+        -0.0032546079525130707,
+        0.0033204490376401935,
+        0.13189138280723292,
+        76012505.33651227,
+        80517915.50599547,
+        84787892.43538241,
+        80081732.7866661,
+    ),
+    (
+        -0.0031953196037275934,
+        0.007672035605764111,
+        0.1316525548853746,
+        74991682.9214427,
+        79523068.52051465,
+        98774652.13839743,
+        87899357.41357724,
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("inputs", "recorded"),
+    [
+        (lambda period: pulse_inputs(period, 20.0), RECORDED_PULSE),
+        (lambda period: random_duty_inputs(period, 20.0), RECORDED_RANDOM),
+    ],
+    ids=["pulse-0.28A", "random-duty"],
+)
+def test_loop_reproduces_the_trajectories_recorded_before_the_speed_work(inputs, recorded):
+    """20 s on the default material; 1e-9 relative (of each quantity's scale): other machines
+    may round tanh differently, this one reproduces the recording exactly."""
+    tw = Twin(PARAMS, seed=0)
+    rows = []
+    for k, (kind, u) in enumerate(inputs(tw.control_period_s)):
+        tw.step(**{kind: u})
+        if (k + 1) % 250 == 0:
+            rows.append(np.concatenate([tw.tip(), tw.stress_pa]))
+    got, want = np.array(rows), np.array(recorded)
+    np.testing.assert_allclose(got[:, :3], want[:, :3], rtol=0, atol=1e-9 * 0.13)
+    np.testing.assert_allclose(got[:, 3:], want[:, 3:], rtol=0, atol=1e-9 * 1e8)
+
+
+def test_loop_network_survives_deepcopy_and_pickle(material):
+    """The network keeps views of one state buffer; copies must get their own, bound anew."""
+    import copy
+    import pickle
+
+    tw = Twin(PARAMS, material, seed=0)
+    for clone in (copy.deepcopy(tw.hrnn), pickle.loads(pickle.dumps(tw.hrnn))):
+        c_ref, x_ref = tw.hrnn.linearisation()
+        clone.update(np.full(4, 50e6), np.full(4, 330.0))
+        assert np.array_equal(tw.hrnn.linearisation()[1], x_ref)  # the original is untouched
+        assert not np.array_equal(clone.linearisation()[1], x_ref)  # the clone moved
+        assert np.array_equal(clone.f_m, clone._state[1])  # and its views are its own
