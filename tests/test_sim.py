@@ -470,3 +470,13 @@ def test_loop_network_survives_deepcopy_and_pickle(material):
         assert np.array_equal(tw.hrnn.linearisation()[1], x_ref)  # the original is untouched
         assert not np.array_equal(clone.linearisation()[1], x_ref)  # the clone moved
         assert np.array_equal(clone.f_m, clone._state[1])  # and its views are its own
+
+
+def test_step_still_reports_a_bad_physics_state(material):
+    """The cheap check in step() must hand a bad state to check_state (MuJoCo resets quietly)."""
+    from twin.errors import PhysicsError
+
+    tw = Twin(PARAMS, material, seed=0)
+    tw.data.qvel[3] = math.nan
+    with pytest.raises(PhysicsError, match="MuJoCo warning|non-finite"):
+        tw.step(np.zeros(4))

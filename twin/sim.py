@@ -38,10 +38,13 @@ from twin.thermal import TwoLagThermal
 __all__ = ["Twin", "TwinState", "install_prestrain", "scattered_neurons", "MAX_CURRENT_A"]
 
 MAX_CURRENT_A = 0.4
+"""Largest constant current accepted [A] (the thesis drives 0.20-0.32 A)."""
 STRESS_TOLERANCE_PA = 2e6
 """Predictor-corrector mismatch above which the HRNN update is solved implicitly [Pa]."""
 BISECTION_STEPS = 24
-"""Largest constant current accepted [A] (the thesis drives 0.20-0.32 A)."""
+"""Bisection steps of the implicit HRNN update."""
+SUBNORMAL_FLOOR = 1e-200
+"""Joint speeds below this are zeroed after each step (see ``flush_subnormal_velocities``)."""
 
 
 def scattered_neurons(
@@ -147,6 +150,8 @@ class Twin:
             else min(params.loop.hrnn_update_steps, self._substeps)
         )
         self._spring = params.loop.coupling == "spring"
+        # the physics step of :meth:`step` (``twin.benchmarks.loop`` records the springs it sees)
+        self._mj_step = mujoco.mj_step
         self._max_step_k = params.loop.max_temperature_step_k
         # views into MuJoCo's buffers, which never move (attribute access builds a new view)
         self._ten_length = self.data.ten_length
@@ -228,8 +233,9 @@ class Twin:
         d_temperature = max(map(abs, d_temp.tolist()))
         c, x = self._lin
         sigma = np.maximum((strain - x) / c, 0.0)
-        d_stress = max(map(abs, (sigma - self.stress_pa).tolist()))
-        if d_temperature < step_k and d_stress < STRESS_TOLERANCE_PA:
+        if d_temperature < step_k and (
+            max(map(abs, (sigma - self.stress_pa).tolist())) < STRESS_TOLERANCE_PA
+        ):
             # Inputs unchanged: hold the network. Updating the sigmoid neurons again at the same
             # input moves their state on (3.12 is a relay only in the limit chi -> inf), so the
             # result would depend on the update rate; the PCB scheme updates per input change too.
@@ -364,13 +370,15 @@ class Twin:
         done = 0
         while done < self._substeps:
             n = min(self._hrnn_every, self._substeps - done)
-            mujoco.mj_step(model, data, n)
+            self._mj_step(model, data, n)
             done += n
             self._update_hrnn(n * h)
         # check_state's verdict, cheaply: a finite sum means finite entries (NaN and inf spread)
-        if self._warnings.any() or not math.isfinite(self._qpos.sum() + self._qvel.sum()):
+        qvel = self._qvel.tolist()
+        if any(self._warnings.tolist()) or not math.isfinite(sum(self._qpos.tolist()) + sum(qvel)):
             check_state(model, data, since_s=start)
-        flush_subnormal_velocities(data)
+        if min(map(abs, qvel)) < SUBNORMAL_FLOOR:  # rarely: then zero the ones below
+            flush_subnormal_velocities(data, SUBNORMAL_FLOOR)
 
     # -- state -------------------------------------------------------------------------------
 

@@ -68,6 +68,9 @@ HRNN_UNITS: dict[str, str] = {
 }
 
 Representation = Literal["series", "parallel"]
+# the hot loop's ufuncs, looked up once
+_add, _subtract, _multiply, _tanh = np.add, np.subtract, np.multiply, np.tanh
+_minimum, _maximum, _einsum = np.minimum, np.maximum, np.einsum
 _ARRAY_FIELDS = ("temperature_f_k", "slope_pa_k", "sigma_twinned_pa", "width_pa", "weight")
 _BATCH_FIELDS = ("fixed_detwinned_weight", "fixed_austenite_weight")
 _SCALAR_FIELDS = (
@@ -362,6 +365,14 @@ class ThreePhaseHRNN:
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
         self._dt = np.empty(shape)
         self._z = np.empty((3, *shape))  # z_f/2, z_r/2, chi_a (T - T_f)/2: one tanh for all
+        # Without a fixed M+ neuron, (C, X) = (c_const + dinv S_xa, eps_T S_fm) is one multiply and
+        # one add on the stacked sums (the same roundings: the added zero changes nothing).
+        self._lin_affine: tuple[np.ndarray, np.ndarray] | None = None
+        if not np.any(self._wd2):
+            expand = (slice(None),) + (None,) * len(self._batch)
+            scale = np.array([self._dinv, self._eps_t])[expand]
+            offset = np.stack([np.broadcast_to(self._c_const, self._batch), np.zeros(self._batch)])
+            self._lin_affine = (scale, offset)
         self._bind_views()
 
     def _bind_views(self) -> None:
@@ -527,28 +538,29 @@ class ThreePhaseHRNN:
         """
         _, f_m, f_a, phases, _, z, zf, zr, za, tail = self._views
         dt = self._dt
-        np.subtract(t, self._tf, out=dt)
+        # (ufuncs with positional outputs: the same arithmetic, less call overhead)
+        _subtract(t, self._tf, dt)
         # sigma_f = s0 + a_f (T - T_f) f_A(k-1)   (3.17)
-        np.multiply(dt, self._af, out=zf)
+        _multiply(dt, self._af, zf)
         zf *= f_a
         zf += self._s0
         # z_f/2 = chi_m (sigma - sigma_f) / 2; z_r/2 = z_f/2 + chi_m Delta sigma / 2   (3.12, 3.18)
-        np.subtract(s, zf, out=zf)
+        _subtract(s, zf, zf)
         zf *= self._half_chi_m
-        np.add(zf, self._half_chi_width, out=zr)
+        _add(zf, self._half_chi_width, zr)
         # z_a/2 = chi_a (T - T_f) / 2   (3.13 with T_r = T_f)
-        np.multiply(dt, self._half_chi_a, out=za)
+        _multiply(dt, self._half_chi_a, za)
         # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
-        np.tanh(z, out=z)
+        _tanh(z, z)
         # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f) = (1 + t_f + f_M+(k-1) (t_r - t_f)) / 2
         zr -= zf
         zr *= f_m
         zr += zf
         # f_M+(k) = (1 + (...)) / 2 and f_A(k) = (1 + t_a) / 2 together
         tail += 1.0
-        np.multiply(tail, 0.5, out=phases)
-        np.minimum(f_m, 1.0, out=f_m)
-        np.maximum(f_m, 0.0, out=f_m)
+        _multiply(tail, 0.5, phases)
+        _minimum(f_m, 1.0, out=f_m)
+        _maximum(f_m, 0.0, out=f_m)
 
     # -- outputs -------------------------------------------------------------------------------
 
@@ -587,10 +599,15 @@ class ThreePhaseHRNN:
         """:meth:`linearisation` for the hot loop (numpy scalars, not 0-d arrays, for 1-d nets)."""
         state, f_m, f_a, _, head = self._views[:5]
         x_a = state[0]
-        np.multiply(f_m, f_a, out=x_a)
-        np.subtract(f_a, x_a, out=x_a)  # x_A = (1 - f_M+) f_A
+        _multiply(f_m, f_a, x_a)
+        _subtract(f_a, x_a, x_a)  # x_A = (1 - f_M+) f_A
         # sum w^2 x_A and sum w^2 f_M+ in one pass over the stacked (x_A, f_M+)
-        sums = np.einsum("...i,...i->...", self._w2, head)
+        sums = _einsum("...i,...i->...", self._w2, head)
+        if self._lin_affine is not None:
+            scale, offset = self._lin_affine
+            sums *= scale
+            sums += offset
+            return sums[0], sums[1]
         # sum w^2 (1/E_M + x_A (1/E_A - 1/E_M)) with sum w^2 precomputed
         c = self._c_const + self._dinv * sums[0]
         x = self._eps_t * (sums[1] + self._wd2)
