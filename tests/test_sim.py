@@ -469,7 +469,8 @@ def test_loop_network_survives_deepcopy_and_pickle(material):
         clone.update(np.full(4, 50e6), np.full(4, 330.0))
         assert np.array_equal(tw.hrnn.linearisation()[1], x_ref)  # the original is untouched
         assert not np.array_equal(clone.linearisation()[1], x_ref)  # the clone moved
-        assert np.array_equal(clone.f_m, clone._state[1])  # and its views are its own
+        assert np.shares_memory(clone.f_m, clone._state)  # its views are of its own buffer
+        assert not np.shares_memory(clone.f_m, tw.hrnn._state)
 
 
 def test_step_still_reports_a_bad_physics_state(material):

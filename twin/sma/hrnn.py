@@ -358,27 +358,31 @@ class ThreePhaseHRNN:
             + self._wd2 * self._inv_em
             + self._wa2 * (self._inv_em + self._dinv)
         )
-        # One buffer for x_A (derived, written by linearisation), f_M+ and f_A, so the hot loop
-        # sums both outputs with one einsum and saves/restores both phases with one copy.
+        # One buffer (f_A, f_M+, x_A), x_A derived (written by linearisation), so the hot loop
+        # saves/restores both phases with one copy and sums w^2 f_M+, w^2 x_A with one einsum.
         self._state = np.zeros((3, *shape))
         self._state[1] = 1.0
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
         self._dt = np.empty(shape)
-        self._z = np.empty((3, *shape))  # z_f/2, z_r/2, chi_a (T - T_f)/2: one tanh for all
-        # Without a fixed M+ neuron, (C, X) = (c_const + dinv S_xa, eps_T S_fm) is one multiply and
-        # one add on the stacked sums (the same roundings: the added zero changes nothing).
+        # z_f/2, chi_a (T - T_f)/2, z_r/2: one tanh for all; the first two are (T - T_f) times
+        # (a_f, chi_a/2) in one multiply, the last two give (f_A, f_M+) in one multiply
+        self._z = np.empty((3, *shape))
+        self._slope_half_chi_a = np.stack([self._af, np.full(shape, self._half_chi_a)])
+        # Without a fixed M+ neuron, (X, C) = (eps_T S_fm, c_const + dinv S_xa) is one multiply
+        # and one add on the stacked sums (the same roundings: the added zero changes nothing).
         self._lin_affine: tuple[np.ndarray, np.ndarray] | None = None
         if not np.any(self._wd2):
             expand = (slice(None),) + (None,) * len(self._batch)
-            scale = np.array([self._dinv, self._eps_t])[expand]
-            offset = np.stack([np.broadcast_to(self._c_const, self._batch), np.zeros(self._batch)])
+            scale = np.array([self._eps_t, self._dinv])[expand]
+            offset = np.stack([np.zeros(self._batch), np.broadcast_to(self._c_const, self._batch)])
             self._lin_affine = (scale, offset)
         self._bind_views()
 
     def _bind_views(self) -> None:
         """Views of the buffers used by the hot loop, looked up once (rebuilt on unpickling)."""
         state, z = self._state, self._z
-        self._views = (state, state[1], state[2], state[1:], state[:2], z, z[0], z[1], z[2], z[1:])
+        # state, f_M+, f_A, (f_A, f_M+), (f_M+, x_A), z, z_f, z_r, (z_f, z_a), (z_a, z_r)
+        self._views = (state, state[1], state[0], state[:2], state[1:], z, z[0], z[2], z[:2], z[1:])
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
@@ -394,23 +398,23 @@ class ThreePhaseHRNN:
     @property
     def f_m(self) -> np.ndarray:
         """f_M+ per neuron (the state itself: write in place, or assign to copy values in)."""
-        return self._state[1]
+        return self._views[1]
 
     @f_m.setter
     def f_m(self, value: Any) -> None:
-        self._state[1][...] = value
+        self._views[1][...] = value
 
     @property
     def f_a(self) -> np.ndarray:
         """f_A per neuron (the state itself: write in place, or assign to copy values in)."""
-        return self._state[2]
+        return self._views[2]
 
     @f_a.setter
     def f_a(self, value: Any) -> None:
-        self._state[2][...] = value
+        self._views[2][...] = value
 
     def _phases(self) -> np.ndarray:
-        """(f_M+, f_A) stacked, shape (2, *neuron shape): a view of the state (hot loop)."""
+        """(f_A, f_M+) stacked, shape (2, *neuron shape): a view of the state (hot loop)."""
         return self._views[3]
 
     @property
@@ -536,27 +540,26 @@ class ThreePhaseHRNN:
                 length-1 neuron axis), already finite.
             t: Temperatures [K], the same layout.
         """
-        _, f_m, f_a, phases, _, z, zf, zr, za, tail = self._views
+        _, f_m, f_a, phases, _, z, zf, zr, lead, tail = self._views
         dt = self._dt
         # (ufuncs with positional outputs: the same arithmetic, less call overhead)
         _subtract(t, self._tf, dt)
+        # a_f (T - T_f) and z_a/2 = chi_a (T - T_f) / 2   (3.17; 3.13 with T_r = T_f)
+        _multiply(dt, self._slope_half_chi_a, lead)
         # sigma_f = s0 + a_f (T - T_f) f_A(k-1)   (3.17)
-        _multiply(dt, self._af, zf)
         zf *= f_a
         zf += self._s0
         # z_f/2 = chi_m (sigma - sigma_f) / 2; z_r/2 = z_f/2 + chi_m Delta sigma / 2   (3.12, 3.18)
         _subtract(s, zf, zf)
         zf *= self._half_chi_m
         _add(zf, self._half_chi_width, zr)
-        # z_a/2 = chi_a (T - T_f) / 2   (3.13 with T_r = T_f)
-        _multiply(dt, self._half_chi_a, za)
         # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
         _tanh(z, z)
         # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f) = (1 + t_f + f_M+(k-1) (t_r - t_f)) / 2
         zr -= zf
         zr *= f_m
         zr += zf
-        # f_M+(k) = (1 + (...)) / 2 and f_A(k) = (1 + t_a) / 2 together
+        # f_A(k) = (1 + t_a) / 2 and f_M+(k) = (1 + (...)) / 2 together
         tail += 1.0
         _multiply(tail, 0.5, phases)
         _minimum(f_m, 1.0, out=f_m)
@@ -598,19 +601,19 @@ class ThreePhaseHRNN:
     def _linearise(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`linearisation` for the hot loop (numpy scalars, not 0-d arrays, for 1-d nets)."""
         state, f_m, f_a, _, head = self._views[:5]
-        x_a = state[0]
+        x_a = state[2]
         _multiply(f_m, f_a, x_a)
         _subtract(f_a, x_a, x_a)  # x_A = (1 - f_M+) f_A
-        # sum w^2 x_A and sum w^2 f_M+ in one pass over the stacked (x_A, f_M+)
+        # sum w^2 f_M+ and sum w^2 x_A in one pass over the stacked (f_M+, x_A)
         sums = _einsum("...i,...i->...", self._w2, head)
         if self._lin_affine is not None:
             scale, offset = self._lin_affine
             sums *= scale
             sums += offset
-            return sums[0], sums[1]
+            return sums[1], sums[0]
         # sum w^2 (1/E_M + x_A (1/E_A - 1/E_M)) with sum w^2 precomputed
-        c = self._c_const + self._dinv * sums[0]
-        x = self._eps_t * (sums[1] + self._wd2)
+        c = self._c_const + self._dinv * sums[1]
+        x = self._eps_t * (sums[0] + self._wd2)
         return c, x
 
     def strain(self, stress_pa: Any) -> np.ndarray:
