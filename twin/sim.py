@@ -17,6 +17,12 @@ Each HRNN update (every ``loop.hrnn_update_steps`` physics steps):
 
 ``coupling = "motor"`` instead writes the HRNN tension sigma A to the tendon motors (the simplest
 coupling, kept to measure against; it needs an HRNN update every physics step).
+
+Speed (docs/decisions.md, issue 4): within one :meth:`Twin.step` the loop keeps the HRNN's
+linearisation from the update that produced it (the hold check, the predictor and the springs used
+to recompute it), calls the unchecked ``_advance``/``_linearise`` of the network and the thermal
+model (inputs validated once per step), and rewrites the springs only when they change. The results
+are bit-identical to the loop as first written (``tests/test_sim.py`` keeps that loop to compare).
 """
 
 from __future__ import annotations
@@ -160,6 +166,7 @@ class Twin:
         self._warnings = self.data.warning.number
         self._stiffness = self.model.tendon_stiffness
         self._lengthspring = self.model.tendon_lengthspring
+        self._rest_length = self._lengthspring[:, 1]
         mujoco.mj_forward(self.model, self.data)
         self._straight_length_m = self.data.ten_length.copy()
         self.reset(seed)
@@ -302,12 +309,14 @@ class Twin:
     def _couple(self, c: np.ndarray, x: np.ndarray, strain: np.ndarray) -> None:
         """Write the coupling of linearisation (c, x) at ``strain`` into MuJoCo (see the module)."""
         if self._spring:
-            self._stiffness[:] = self._area_m2 / (c * self._length_m)
+            # k = A / (C L) and l_rest = l_straight - L (eps_p - X), written straight into MuJoCo
+            tmp = c * self._length_m
+            np.divide(self._area_m2, tmp, out=self._stiffness)
+            np.subtract(self.prestrain, x, out=tmp)
+            tmp *= self._length_m
+            np.subtract(self._straight_length_m, tmp, out=self._rest_length)
             if self._coupling_stale:  # nothing else writes it within a run of updates
                 self._lengthspring[:, 0] = 0.0
-            self._lengthspring[:, 1] = self._straight_length_m - self._length_m * (
-                self.prestrain - x
-            )
             self._coupling_stale = False
         else:
             sigma = np.maximum((strain - x) / c, 0.0)
