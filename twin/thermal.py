@@ -240,12 +240,16 @@ class TwoLagThermal:
         return self._advance_drive(a_row, current_squared_a2[:, None] * gain_row)
 
     def _zoh_rows(self, dt_s: float) -> tuple[FloatArray, FloatArray]:
-        """``(a_k, g_k (1 - a_k))`` as (1, 2) rows for the step ``dt_s``, computed once per step."""
+        """``(a_k, g_k (1 - a_k))`` per tendon, shape (n, 2), for the step ``dt_s`` (cached)."""
         hit = self._zoh_cache.get(dt_s)
         if hit is None:
             a = np.exp(-dt_s / self._taus)
             one_minus_a = -np.expm1(-dt_s / self._taus)
-            hit = (a[None, :], (self._gains * one_minus_a)[None, :])
+            # full (n, 2) rows: same-shape ufuncs skip numpy's broadcasting machinery
+            hit = (
+                np.tile(a, (self.n, 1)),
+                np.tile(self._gains * one_minus_a, (self.n, 1)),
+            )
             if len(self._zoh_cache) < 64:
                 self._zoh_cache[dt_s] = hit
         return hit

@@ -68,9 +68,14 @@ HRNN_UNITS: dict[str, str] = {
 }
 
 Representation = Literal["series", "parallel"]
-# the hot loop's ufuncs, looked up once
+# the hot loop's ufuncs, looked up once; einsum's C core without its Python wrapper (the same
+# computation: np.einsum hands the call to it when optimize is off) where numpy exposes it
 _add, _subtract, _multiply, _tanh = np.add, np.subtract, np.multiply, np.tanh
-_minimum, _maximum, _einsum = np.minimum, np.maximum, np.einsum
+_minimum, _maximum = np.minimum, np.maximum
+try:
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - other numpy layouts
+    _einsum = np.einsum
 _ARRAY_FIELDS = ("temperature_f_k", "slope_pa_k", "sigma_twinned_pa", "width_pa", "weight")
 _BATCH_FIELDS = ("fixed_detwinned_weight", "fixed_austenite_weight")
 _SCALAR_FIELDS = (
@@ -373,7 +378,10 @@ class ThreePhaseHRNN:
         self._lin_affine: tuple[np.ndarray, np.ndarray] | None = None
         if not np.any(self._wd2):
             expand = (slice(None),) + (None,) * len(self._batch)
-            scale = np.array([self._eps_t, self._dinv])[expand]
+            # full shape (2, *batch): same-shape ufuncs skip numpy's broadcasting machinery
+            scale = np.broadcast_to(
+                np.array([self._eps_t, self._dinv])[expand], (2, *self._batch)
+            ).copy()
             offset = np.stack([np.zeros(self._batch), np.broadcast_to(self._c_const, self._batch)])
             self._lin_affine = (scale, offset)
         self._bind_views()
