@@ -12,7 +12,8 @@ state with the springs frozen, where the chain comes to rest) for comparison.
 The loop is deterministic, so it is recorded once (untimed, which also warms it up) and then timed
 in ``REPEATS`` rounds of (loop from the same reset, its replay, the resting steps); the keys are
 medians over the rounds, so a burst of load on the shared machine moves one round, not the result.
-The ``_cpu`` keys use the thread's CPU time instead of the wall clock: what an unloaded core gives.
+The ``_cpu`` keys use the thread's CPU time instead of the wall clock: equal to the wall keys when
+the process was not descheduled (a core shared with other jobs still slows both alike).
 """
 
 from __future__ import annotations
