@@ -42,6 +42,7 @@ __all__ = [
     "PidGains",
     "THESIS_GAINS",
     "TWIN_TUNED_GAINS",
+    "SURROGATE_GAINS",
     "PlanePid",
     "PidController",
     "temperature_feedforward",
@@ -87,15 +88,29 @@ THESIS_GAINS = PidGains.from_degrees(
 )
 """(4.8) gains of the thesis' simulated PID (the third gain is misprinted as a second Ki)."""
 
+SURROGATE_GAINS: dict[str, PidGains] = {
+    "pi": PidGains(kp=3.261, ki=1.482, provenance="tune() on thermal_surrogate_plant"),
+    "pid": PidGains(kp=5.394, ki=3.668, kd=1.736, provenance="tune() on thermal_surrogate_plant"),
+}
+"""The first, provisional presets: ``controllers.tuning.tune(thermal_surrogate_plant(), kind)``
+(docs/decisions.md 2026-12-13); the start of the tuning on the twin."""
+
+_TWIN_PROVENANCE = (
+    "tune() on the twin's xz plane, 5 Hz held truth, step 45 deg + circle plane, 60 runs from "
+    "SURROGATE_GAINS: python -m twin.commands.tune --kind {kind} --max-evaluations 60 "
+    "(docs/controllers.md, 2026-12-13)"
+)
+
 TWIN_TUNED_GAINS: dict[str, PidGains] = {
-    # Provisional: tune(thermal_surrogate_plant(ThermalParams()), kind=...) with the defaults below
-    # (docs/decisions.md 2026-12-13). Replace by the same tune() run against the twin's plane plant.
-    "pi": PidGains(kp=3.261, ki=1.482, provenance="provisional: tune() on thermal_surrogate_plant"),
+    # docs/controllers.md: the command, the cost, the camera verification and the comparison
+    "pi": PidGains(kp=34.873, ki=9.741, provenance=_TWIN_PROVENANCE.format(kind="pi")),
     "pid": PidGains(
-        kp=5.394, ki=3.668, kd=1.736, provenance="provisional: tune() on thermal_surrogate_plant"
+        kp=35.844, ki=7.4747, kd=0.22493, provenance=_TWIN_PROVENANCE.format(kind="pid")
     ),
 }
-"""Slots for the twin-tuned "pi" and "pid" presets of the registry."""
+"""The registry's "pi" and "pid" presets, tuned on the twin (per degree: PI Kp 0.609, Ki 0.170;
+PID Kp 0.626, Ki 0.130, Kd 0.0039). Reproduce with ``python -m twin.commands.tune --kind pi
+--max-evaluations 60`` (and ``--kind pid``), about 14 min each on one core."""
 
 
 class PlanePid:

@@ -44,6 +44,9 @@ __all__ = [
     "imc_gains",
     "ClosedLoopStep",
     "simulate_step",
+    "sine_reference",
+    "simulate_tracking",
+    "TrackingTask",
     "max_sensitivity",
     "TuningCost",
     "optimise_gains",
@@ -277,6 +280,62 @@ def simulate_step(
     )
 
 
+def sine_reference(amplitude_rad: float, period_s: float) -> Callable[[float], float]:
+    """r(t) = amplitude sin(2 pi t / period): one plane of the thesis circle (Fig 4.18), whose
+    plane references are theta sin(phi(t)) and theta cos(phi(t)) with phi ramped at a constant rate;
+    it crosses zero twice per period, where the pair hands over (slack, deadband, hysteresis)."""
+    return lambda t: amplitude_rad * math.sin(2.0 * math.pi * t / period_s)
+
+
+def simulate_tracking(
+    plant_factory: PlantFactory,
+    gains: PidGains,
+    reference: Callable[[float], float],
+    duration_s: float,
+    ts_s: float = DEFAULT_TS_S,
+    sample_period_s: float | None = None,
+    **plane_options: object,
+) -> float:
+    """RMS tracking error [rad] of one plane following ``reference(t)`` from rest, closed loop.
+
+    Same loop as :func:`simulate_step` (one period of loop delay, optional sample-and-hold).
+    """
+    ctrl = PlanePid(gains, ts_s=ts_s, **plane_options)  # type: ignore[arg-type]
+    step = plant_factory()
+    n = round(duration_s / ts_s)
+    y_plant = step(0.0)
+    y_held, t_held, next_sample = y_plant, 0.0, 0.0
+    sq = 0.0
+    for k in range(n):
+        t = k * ts_s
+        r = reference(t)
+        sq += (r - y_plant) ** 2
+        if sample_period_s is None:
+            y_held, t_held = y_plant, t
+        elif t >= next_sample - 1e-9:
+            y_held, t_held = y_plant, t
+            next_sample += sample_period_s
+        y_plant = step(ctrl.update(r, y_held, t_held))
+    return math.sqrt(sq / max(n, 1))
+
+
+@dataclass(frozen=True)
+class TrackingTask:
+    """A tracking experiment added to the tuning cost: weight * RMS error / scale.
+
+    Attributes:
+        reference: r(t) [rad] (e.g. :func:`sine_reference`).
+        duration_s: run length [s].
+        scale_rad: error normalisation (the amplitude) [rad].
+        weight: cost per unit of relative RMS error.
+    """
+
+    reference: Callable[[float], float]
+    duration_s: float
+    scale_rad: float
+    weight: float = 2000.0
+
+
 def max_sensitivity(
     model: Fopdt,
     gains: PidGains,
@@ -348,6 +407,7 @@ def _evaluate(
     model: Fopdt | None,
     plane_options: dict[str, object],
     sample_period_s: float | None = None,
+    tracking: TrackingTask | None = None,
 ) -> float:
     res = simulate_step(
         plant_factory, gains, reference_rad, duration_s, ts_s, sample_period_s, **plane_options
@@ -355,7 +415,19 @@ def _evaluate(
     ms = None
     if model is not None and cost.max_sensitivity is not None:
         ms = _ms(model, gains, ts_s, plane_options, sample_period_s)
-    return cost(res, ms)
+    total = cost(res, ms)
+    if tracking is not None:
+        rms = simulate_tracking(
+            plant_factory,
+            gains,
+            tracking.reference,
+            tracking.duration_s,
+            ts_s,
+            sample_period_s,
+            **plane_options,
+        )
+        total += tracking.weight * rms / abs(tracking.scale_rad)
+    return total
 
 
 def _ms(
@@ -381,6 +453,7 @@ def optimise_gains(
     ts_s: float = DEFAULT_TS_S,
     sample_period_s: float | None = None,
     log: Callable[[PidGains, float], None] | None = None,
+    tracking: TrackingTask | None = None,
     **plane_options: object,
 ) -> tuple[PidGains, float, int]:
     """Nelder-Mead on log(kp, ki[, kd]) minimising :class:`TuningCost` of closed-loop steps.
@@ -388,7 +461,8 @@ def optimise_gains(
     Deterministic (no randomness), so the same plant gives the same gains. The first simplex
     divides each gain by e^0.5 (Ziegler-Nichols is aggressive: quarter decay). The Ms bound needs
     ``model`` (without one it is not applied). Returns (gains, cost, evaluations). A PI initial
-    guess (kd = 0) stays a PI. ``log(gains, cost)`` is called after every evaluation.
+    guess (kd = 0) stays a PI. ``log(gains, cost)`` is called after every evaluation. With
+    ``tracking`` every evaluation also runs that experiment and adds its cost.
     """
     cost = cost or TuningCost()
     use_kd = initial.kd > 0.0
@@ -410,6 +484,7 @@ def optimise_gains(
             model,
             plane_options,
             sample_period_s,
+            tracking,
         )
         if log is not None:
             log(g, c)
@@ -464,6 +539,7 @@ def tune(
     initial_rule: str = "ziegler-nichols",
     closed_loop_time_s: float = 3.0,
     log: Callable[[PidGains, float], None] | None = None,
+    tracking: TrackingTask | None = None,
     **plane_options: object,
 ) -> TuningResult:
     """The tuning method: FOPDT step test -> Ziegler-Nichols -> closed-loop Nelder-Mead.
@@ -484,6 +560,8 @@ def tune(
         initial_rule: "ziegler-nichols" (the thesis) or "imc" (:func:`imc_gains` with
             ``closed_loop_time_s``; for plants with no dead time, where Ziegler-Nichols diverges).
         log: called with (gains, cost) after every closed-loop evaluation.
+        tracking: an optional :class:`TrackingTask` whose cost is added to the step's (e.g. one
+            plane of the circle, so the gains also hold through the pair hand-over).
         **plane_options: :class:`PlanePid` options used in every closed-loop run (anti-windup,
             derivative filter); use the same ones in the controller you deploy.
     """
@@ -506,7 +584,16 @@ def tune(
         )
     opts = dict(plane_options)
     init_cost = _evaluate(
-        plant_factory, init, reference_rad, duration_s, ts_s, cost, model, opts, sample_period_s
+        plant_factory,
+        init,
+        reference_rad,
+        duration_s,
+        ts_s,
+        cost,
+        model,
+        opts,
+        sample_period_s,
+        tracking,
     )
     gains, best, nfev = optimise_gains(
         plant_factory,
@@ -519,6 +606,7 @@ def tune(
         ts_s,
         sample_period_s,
         log,
+        tracking,
         **opts,
     )
     ms = _ms(model, gains, ts_s, opts, sample_period_s)

@@ -17,11 +17,15 @@ from controllers.pid import (
 )
 from controllers.tuning import (
     Fopdt,
+    TrackingTask,
     TuningCost,
     identify_fopdt,
+    imc_gains,
     max_sensitivity,
     plane_plant,
     simulate_step,
+    simulate_tracking,
+    sine_reference,
     thermal_surrogate_plant,
     tune,
     ziegler_nichols,
@@ -271,12 +275,12 @@ def test_tuned_pi_is_near_the_itae_optimal_pi_of_rovira_murrill_smith():
 
 
 @pytest.mark.slow
-def test_provisional_twin_gains_reproduce_from_the_surrogate_plant():
-    from controllers.pid import TWIN_TUNED_GAINS
+def test_surrogate_gains_reproduce_from_the_surrogate_plant():
+    from controllers.pid import SURROGATE_GAINS
 
     for kind in ("pi", "pid"):
         res = tune(thermal_surrogate_plant(), kind)
-        stored = TWIN_TUNED_GAINS[kind]
+        stored = SURROGATE_GAINS[kind]
         assert res.gains.kp == pytest.approx(stored.kp, rel=1e-3)
         assert res.gains.ki == pytest.approx(stored.ki, rel=1e-3)
         assert res.gains.kd == pytest.approx(stored.kd, rel=1e-3, abs=1e-9)
@@ -326,3 +330,70 @@ def test_plane_plant_drives_one_plane_through_the_split_and_reads_its_angle():
 def test_identify_fopdt_rejects_a_plant_that_does_not_move():
     with pytest.raises(InvalidInput, match="did not respond"):
         identify_fopdt(lambda: lambda u: 0.0, duration_s=1.0)
+
+
+# ------------------------------------------------------------ tuning additions (controllers.tuning)
+
+
+def test_max_sensitivity_of_an_unstable_loop_is_infinite():
+    # P on K e^{-sL}/(1 + sT): the phase reaches -180 deg where |L| is still > 1 for a high kp
+    m = Fopdt(gain=1.0, time_constant_s=1.0, dead_time_s=0.5)
+    assert max_sensitivity(m, PidGains(kp=10.0), ts_s=1e-4) == math.inf
+    assert math.isfinite(max_sensitivity(m, PidGains(kp=0.5), ts_s=1e-4))
+    # an integrator far too fast: unstable although |S| on the axis may look small
+    assert max_sensitivity(m, PidGains(kp=1.0, ki=100.0), ts_s=1e-4) == math.inf
+
+
+def test_imc_gains_follow_the_lambda_rules_with_the_effective_delay():
+    m = Fopdt(gain=2.0, time_constant_s=5.0, dead_time_s=0.3)
+    lam, extra = 2.0, 0.1
+    dead = 0.3 + 1.5 * TS + extra
+    pi = imc_gains(m, "pi", lam, TS, extra)
+    assert pi.kp == pytest.approx(5.0 / (2.0 * (lam + dead)))
+    assert pi.kp / pi.ki == pytest.approx(5.0)
+    pid = imc_gains(m, "pid", lam, TS, extra)
+    assert pid.kp == pytest.approx((5.0 + dead / 2) / (2.0 * (lam + dead / 2)))
+    assert pid.kd / pid.kp == pytest.approx(5.0 * dead / (10.0 + dead))
+    # finite where Ziegler-Nichols is not useful: no dead time
+    assert imc_gains(Fopdt(1.0, 10.0, 0.0), "pi").kp < 10.0
+    with pytest.raises(InvalidParameter, match="closed_loop_time_s"):
+        imc_gains(m, "pi", 0.0)
+
+
+def test_sample_and_hold_updates_the_command_only_at_samples():
+    plant = fopdt_plant(1.0, 2.0, 0.0)
+    held = simulate_step(plant, PidGains(kp=0.5), 0.5, duration_s=4.0, sample_period_s=0.2)
+    every = simulate_step(plant, PidGains(kp=0.5), 0.5, duration_s=4.0)
+    # a P controller on a held sample: the command changes only every 10 periods
+    changes = np.nonzero(np.diff(held.u))[0] + 1
+    assert len(changes) > 5 and np.all(changes % 10 == 0)
+    assert np.count_nonzero(np.diff(every.u)) > 100
+    with pytest.raises(InvalidParameter, match="sample_period_s"):
+        simulate_step(plant, PidGains(kp=0.5), 0.5, duration_s=1.0, sample_period_s=0.001)
+
+
+def test_held_sample_gives_the_derivative_no_spikes_between_samples():
+    plant = fopdt_plant(1.0, 2.0, 0.0)
+    res = simulate_step(plant, PidGains(kp=0.2, kd=0.5), 0.5, duration_s=4.0, sample_period_s=0.2)
+    assert np.all(np.nonzero(np.diff(res.u))[0] % 10 == 9)
+
+
+def test_simulate_tracking_without_control_is_the_rms_of_the_reference():
+    amplitude, period = 0.4, 10.0
+    ref = sine_reference(amplitude, period)
+    rms = simulate_tracking(fopdt_plant(1.0, 2.0, 0.0), PidGains(kp=0.0), ref, 2 * period)
+    assert rms == pytest.approx(amplitude / math.sqrt(2), rel=1e-3)
+    tracked = simulate_tracking(fopdt_plant(1.0, 2.0, 0.0), PidGains(kp=5.0, ki=5.0), ref, 20.0)
+    assert tracked < 0.25 * rms
+
+
+def test_tune_with_a_tracking_task_adds_its_cost():
+    plant = fopdt_plant(1.0, 2.0, 0.1)
+    task = TrackingTask(sine_reference(0.3, 10.0), 10.0, 0.3, weight=100.0)
+    kwargs = dict(identify_s=20.0, duration_s=10.0, max_evaluations=4, reference_rad=0.3)
+    plain = tune(plant, "pi", initial_gains=PidGains(1.0, 0.5), **kwargs)
+    both = tune(plant, "pi", initial_gains=PidGains(1.0, 0.5), tracking=task, **kwargs)
+    rms = simulate_tracking(plant, PidGains(1.0, 0.5), task.reference, task.duration_s)
+    assert both.initial_cost == pytest.approx(plain.initial_cost + 100.0 * rms / 0.3, rel=1e-9)
+    with pytest.raises(InvalidParameter, match="not a 'pid'"):
+        tune(plant, "pid", initial_gains=PidGains(1.0, 0.5), **kwargs)

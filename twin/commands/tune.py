@@ -33,6 +33,11 @@ DEFAULT_REFERENCE_DEG = 45.0
 """Plane step of the tuning cost: the circle's plane amplitude (and ~ the step's 42.4 deg)."""
 DEFAULT_LAMBDA_S = 3.0
 """IMC closed-loop time constant of the start: the fast thermal mode (2.22, tau1 = 3 s)."""
+DEFAULT_CIRCLE_WEIGHT = 2000.0
+"""Cost per unit of relative RMS error on the circle plane: 1 deg RMS on 45 deg costs 44, about the
+step's ITAE (docs/controllers.md)."""
+DEFAULT_CIRCLE_PERIOD_S = 360.0 / 4.3
+"""One revolution of the thesis circle at 4.3 deg/s (Fig 4.18) [s]."""
 DEFAULT_CHATTER_WEIGHT = 200.0
 """Cost per unit of mean |du| per period: a relay-like answer (|du| ~ 0.05) costs ~10, a smooth
 step ~0.1 (docs/controllers.md)."""
@@ -75,10 +80,12 @@ def tune_on_twin(
     duration_s: float = 60.0,
     identify_s: float = 90.0,
     step_command: float = 0.6,
-    max_evaluations: int = 60,
-    initial_rule: str = "imc",
+    max_evaluations: int = 40,
+    initial_rule: str = "surrogate",
     closed_loop_time_s: float = DEFAULT_LAMBDA_S,
     chatter_weight: float = DEFAULT_CHATTER_WEIGHT,
+    circle_weight: float = DEFAULT_CIRCLE_WEIGHT,
+    circle_period_s: float = DEFAULT_CIRCLE_PERIOD_S,
     log: Callable[[Any, float], None] | None = None,
 ) -> Any:
     """:func:`controllers.tuning.tune` on one plane of the twin; returns its ``TuningResult``.
@@ -93,17 +100,33 @@ def tune_on_twin(
         duration_s, identify_s: closed-loop and open-loop experiment lengths [s].
         step_command: open-loop identification step (duty of the plane's + tendon).
         max_evaluations: closed-loop runs allowed to Nelder-Mead.
-        initial_rule: "imc" (default) or "ziegler-nichols" start of Nelder-Mead.
+        initial_rule: start of Nelder-Mead: "surrogate" (default: the provisional
+            ``SURROGATE_GAINS``, tuned on the thermal surrogate), "imc" or "ziegler-nichols".
         closed_loop_time_s: lambda of the IMC start [s].
         chatter_weight: weight of mean |du| in the cost (:class:`controllers.tuning.TuningCost`).
+        circle_weight: weight of the circle-plane tracking task (relative RMS error of
+            ``reference_deg`` sin(2 pi t / ``circle_period_s``) over one period); 0 leaves it out.
+        circle_period_s: its period [s] (the thesis circle: 360 deg at 4.3 deg/s, 83.7 s).
         log: called with (gains, cost) after every evaluation.
     """
-    from controllers.tuning import TuningCost, plane_plant, tune
+    from controllers.pid import SURROGATE_GAINS
+    from controllers.tuning import TrackingTask, TuningCost, plane_plant, sine_reference, tune
 
     if camera_rate_hz is not None and not (math.isfinite(camera_rate_hz) and camera_rate_hz > 0):
         raise InvalidInput(f"camera rate {camera_rate_hz!r} Hz: must be > 0 (or None)")
     p = params or load_params()
     plant = plane_plant(twin_duty_plant(p, seed), plane)
+    amplitude = math.radians(reference_deg)
+    tracking = (
+        TrackingTask(
+            sine_reference(amplitude, circle_period_s),
+            circle_period_s,
+            amplitude,
+            circle_weight,
+        )
+        if circle_weight > 0
+        else None
+    )
     return tune(
         plant,
         kind,
@@ -113,8 +136,10 @@ def tune_on_twin(
         duration_s=duration_s,
         max_evaluations=max_evaluations,
         cost=TuningCost(chatter_weight=chatter_weight),
-        initial_rule=initial_rule,
+        initial_rule="imc" if initial_rule == "surrogate" else initial_rule,
+        initial_gains=SURROGATE_GAINS[kind] if initial_rule == "surrogate" else None,
         closed_loop_time_s=closed_loop_time_s,
+        tracking=tracking,
         ts_s=p.loop.control_period_s,
         sample_period_s=None if camera_rate_hz is None else 1.0 / camera_rate_hz,
         log=log,
@@ -151,15 +176,25 @@ def _result_dict(kind: str, res: Any, args: argparse.Namespace, wall_s: float) -
         "camera_rate_hz": args.camera_rate,
         "reference_deg": args.reference,
         "duration_s": args.duration,
+        "identify_s": args.identify,
         "max_evaluations": args.max_evaluations,
         "initial_rule": args.rule,
         "closed_loop_time_s": args.closed_loop_time,
         "chatter_weight": args.chatter_weight,
+        "circle_weight": args.circle_weight,
         "wall_time_s": wall_s,
     }
 
 
 def _tune(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.camera_rate) and args.camera_rate >= 0):
+        raise InvalidInput(f"--camera-rate {args.camera_rate!r} Hz: must be >= 0 (0: no hold)")
+    for name in ("duration", "identify"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise InvalidInput(f"--{name} {value!r} s: must be a positive number of seconds")
+    if args.max_evaluations < 1:
+        raise InvalidInput(f"--max-evaluations {args.max_evaluations}: must be >= 1")
     params = load_params(args.params)
     kinds = ("pi", "pid") if args.kind == "both" else (args.kind,)
     results = []
@@ -182,10 +217,12 @@ def _tune(args: argparse.Namespace) -> int:
             camera_rate_hz=args.camera_rate if args.camera_rate > 0 else None,
             reference_deg=args.reference,
             duration_s=args.duration,
+            identify_s=args.identify,
             max_evaluations=args.max_evaluations,
             initial_rule=args.rule,
             closed_loop_time_s=args.closed_loop_time,
             chatter_weight=args.chatter_weight,
+            circle_weight=args.circle_weight,
             log=log,
         )
         results.append(_result_dict(kind, res, args, time.perf_counter() - t0))
@@ -193,7 +230,7 @@ def _tune(args: argparse.Namespace) -> int:
         if not args.json:
             print(
                 f"{kind}: PidGains(kp={g.kp:.4f}, ki={g.ki:.4f}, kd={g.kd:.4f})  cost "
-                f"{res.cost:.4g} (Ziegler-Nichols {res.initial_cost:.4g}), Ms "
+                f"{res.cost:.4g} (start {res.initial_cost:.4g}), Ms "
                 f"{res.max_sensitivity:.2f}, FOPDT K={res.model.gain:.3f} rad/duty "
                 f"T={res.model.time_constant_s:.2f} s L={res.model.dead_time_s:.2f} s, "
                 f"{res.evaluations} runs"
@@ -224,9 +261,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="closed-loop plane step of the cost [deg]",
     )
     p.add_argument("--duration", type=float, default=60.0, help="closed-loop run length [s]")
-    p.add_argument("--max-evaluations", type=int, default=60, help="Nelder-Mead budget")
     p.add_argument(
-        "--rule", choices=("imc", "ziegler-nichols"), default="imc", help="start of Nelder-Mead"
+        "--identify", type=float, default=90.0, help="open-loop identification step length [s]"
+    )
+    p.add_argument("--max-evaluations", type=int, default=40, help="Nelder-Mead budget")
+    p.add_argument(
+        "--rule",
+        choices=("surrogate", "imc", "ziegler-nichols"),
+        default="surrogate",
+        help="start of Nelder-Mead",
     )
     p.add_argument(
         "--closed-loop-time",
@@ -239,6 +282,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=DEFAULT_CHATTER_WEIGHT,
         help="cost weight of mean |du|",
+    )
+    p.add_argument(
+        "--circle-weight",
+        type=float,
+        default=DEFAULT_CIRCLE_WEIGHT,
+        help="cost weight of the circle-plane tracking task (0: step only)",
     )
     p.add_argument("--out", default=None, help="write the results as JSON to this file")
     p.add_argument("--json", action="store_true", help="print the results as JSON")

@@ -1,0 +1,217 @@
+"""The closed loop on the twin: controllers through the truth and camera sensors, the issue-6 bars,
+bad reference input.
+
+Fast cases run the twin with ``--sensor truth`` (no rendering) for a few simulated seconds; the
+camera cases need EGL (``render``); the full 60 s step and 124 s circle through the cameras with
+the bars of issue 6 are ``slow`` (about a minute each).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from controllers.registry import make_controller
+from twin.cli import main
+from twin.errors import InvalidInput
+from twin.params import load_params
+from twin.record import read_log
+from twin.runner import run_closed_loop
+from twin.scenarios import (
+    THETA_REACHABLE_DEG,
+    get_closed_loop_scenario,
+    read_waypoints_csv,
+    step_scenario,
+)
+
+PARAMS = load_params()
+
+
+def _pair_overlap(duty: np.ndarray) -> int:
+    """Periods in which both tendons of a pair were driven."""
+    return int(
+        np.sum((duty[:, 0] > 0) & (duty[:, 1] > 0)) + np.sum((duty[:, 2] > 0) & (duty[:, 3] > 0))
+    )
+
+
+def _write_waypoints(path, rows, header="t_s,theta_deg,phi_deg"):
+    path.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return path
+
+
+# ------------------------------------------------------------------ one controller, both sensors
+
+
+@pytest.mark.render
+def test_same_controller_object_runs_unchanged_with_truth_and_camera(tmp_path):
+    ctrl = make_controller("pi")
+    cls, gains = type(ctrl), [p.gains for p in ctrl.planes]
+    scenario = step_scenario(40.0, 30.0, duration_s=4.0)
+    ends = {}
+    for sensor in ("truth", "camera"):
+        out = tmp_path / sensor
+        summary = run_closed_loop(scenario, PARAMS, out, ctrl, sensor=sensor, video=False)
+        assert summary["complete"] and summary["sensor"] == sensor
+        assert summary["controller"] == "pi"
+        log, _ = read_log(out / "log.h5")
+        assert np.mean(log["measurement_valid"]) > 0.9
+        assert _pair_overlap(log["duty"]) == 0
+        ends[sensor] = float(log["theta_deg"][-1])
+    assert type(ctrl) is cls and [p.gains for p in ctrl.planes] == gains
+    # both loops bend the tube towards the reference, and nearly alike (camera: 5 Hz hold)
+    assert ends["truth"] > 15.0 and ends["camera"] > 15.0
+    assert ends["camera"] == pytest.approx(ends["truth"], abs=3.0)
+
+
+# ---------------------------------------------------------------- fast closed-loop step (truth)
+
+
+@pytest.mark.parametrize("name", ["pi", "pid"])
+def test_truth_step_rises_within_5_s_to_the_reference_in_both_planes(tmp_path, name):
+    scenario = step_scenario(60.0, 45.0, duration_s=16.0)
+    summary = run_closed_loop(
+        scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="truth"
+    )
+    log, _ = read_log(tmp_path / "run" / "log.h5")
+    assert summary["rise_time_s"] <= 5.0
+    # within 1.5 deg after 16 s (the 20 s thermal mode still creeps; the full bar is the slow test)
+    assert abs(log["theta_deg"][-1] - 60.0) < 1.5
+    assert abs(log["phi_deg"][-1] - 45.0) < 1.5
+    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+    assert _pair_overlap(log["duty"]) == 0
+    assert summary["controller_time_ms_p99"] < 5.0
+
+
+def test_truth_step_with_off_controller_does_not_move(tmp_path):
+    # guards the test above: the rise there is the controller's doing, not the scenario's
+    scenario = step_scenario(60.0, 45.0, duration_s=2.0)
+    summary = run_closed_loop(
+        scenario, PARAMS, tmp_path / "run", make_controller("off"), sensor="truth"
+    )
+    log, _ = read_log(tmp_path / "run" / "log.h5")
+    assert np.all(log["duty"] == 0) and abs(log["theta_deg"][-1]) < 2.0
+    assert summary["complete"]
+
+
+# ------------------------------------------------------------------------------ bad input
+
+
+@pytest.mark.parametrize(
+    ("rows", "match"),
+    [
+        (["0,10,0", "5,20,0", "4,30,0"], "does not increase"),
+        (["0,10,0", "5,nan,0"], "NaN or infinite"),
+        (["0,10,0", "5,inf,0"], "NaN or infinite"),
+        (["0,10,0", "5,-3,0"], "negative"),
+        (["0,10,0"], "at least two"),
+        (["0,10"], "expected 3 columns"),
+    ],
+)
+def test_bad_waypoints_are_rejected_naming_file_and_line(tmp_path, rows, match):
+    path = _write_waypoints(tmp_path / "w.csv", rows)
+    with pytest.raises(InvalidInput, match=match):
+        read_waypoints_csv(path)
+
+
+@pytest.mark.parametrize(
+    "rows", [["0,10,0", "5,20,0", "4,30,0"], ["0,10,0", "nan,20,0"], ["0,10,0", "5,x,0"]]
+)
+def test_cli_bad_waypoints_exit_2_before_the_run(tmp_path, capsys, rows):
+    path = _write_waypoints(tmp_path / "w.csv", rows)
+    out = tmp_path / "run"
+    code = main(["run", "waypoints", "--file", str(path), "--sensor", "truth", "--out", str(out)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "w.csv:" in err and "error" in err
+    assert not out.exists()
+
+
+def test_cli_unknown_controller_exits_2_before_the_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(
+        ["run", "step", "--controller", "bang-bang", "--sensor", "truth", "--out", str(out)]
+    )
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "bang-bang" in err and "pid" in err
+    assert not out.exists()
+
+
+def test_unreachable_waypoints_are_clipped_and_counted_in_the_summary(tmp_path):
+    rows = ["0,0,0", "1,95,0", "2,120,30", "3,40,30"]
+    path = _write_waypoints(tmp_path / "w.csv", rows)
+    t, theta, _, clipped = read_waypoints_csv(path)
+    assert clipped == 2 and np.max(theta) == THETA_REACHABLE_DEG
+    out = tmp_path / "run"
+    code = main(
+        ["run", "waypoints", "--file", str(path), "--sensor", "truth", "--json", "--out", str(out)]
+    )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reference_clipped_rows"] == 2 and summary["complete"]
+    log, _ = read_log(out / "log.h5")
+    assert np.max(log["theta_ref_deg"]) == pytest.approx(THETA_REACHABLE_DEG)
+    assert math.isfinite(summary["rms_error_theta_deg"])
+
+
+def test_reachable_waypoints_report_no_clipping(tmp_path):
+    path = _write_waypoints(tmp_path / "w.csv", ["0,0,0", "1,90,0", "2,40,30"])
+    sc = get_closed_loop_scenario("waypoints", path=path)
+    assert sc.clipped_rows == 0
+    assert sc.reference_at(1.0)[0] == pytest.approx(math.radians(90.0))
+
+
+# ------------------------------------------------------------- the issue-6 bars (cameras, slow)
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.parametrize("name", ["pi", "pid"])
+def test_camera_step_meets_the_thesis_bars(tmp_path, name):
+    scenario = get_closed_loop_scenario("step")
+    summary = run_closed_loop(
+        scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="camera", video=False
+    )
+    assert summary["camera_rate_hz"] == 5.0 and summary["seed"] == 0
+    assert summary["rise_time_s"] <= 5.0
+    assert summary["steady_state_error_theta_deg"] <= 0.3
+    assert summary["steady_state_error_phi_deg"] <= 0.2
+    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.parametrize("name", ["pi", "pid"])
+def test_camera_circle_meets_the_tracking_bars(tmp_path, name):
+    scenario = get_closed_loop_scenario("circle")
+    summary = run_closed_loop(
+        scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="camera", video=False
+    )
+    assert summary["rms_error_theta_deg"] <= 1.0
+    assert summary["rms_error_phi_deg"] <= 2.0
+    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+
+
+# ------------------------------------------------------------------- the tuning command
+
+
+def test_tune_command_identifies_the_twin_plane_and_improves_on_its_start(tmp_path, capsys):
+    from twin.commands.tune import main as tune_main
+
+    out = tmp_path / "tune.json"
+    args = ["--kind", "pi", "--identify", "8", "--duration", "3", "--max-evaluations", "3"]
+    args += ["--circle-weight", "0", "--out", str(out)]
+    assert tune_main(args) == 0
+    (row,) = json.loads(out.read_text())
+    assert row["kind"] == "pi" and row["gains"]["kd"] == 0.0
+    # the twin's xz plane bends towards + under the xz+ tendon: positive gain, a few-second lag
+    assert row["fopdt"]["gain_rad_per_duty"] > 0.1
+    assert 0.5 < row["fopdt"]["time_constant_s"] < 30.0
+    assert row["cost"] <= row["initial_cost"]
+    assert "PidGains(kp=" in capsys.readouterr().out
+    for bad in (["--camera-rate", "-1"], ["--duration", "0"], ["--max-evaluations", "0"]):
+        assert tune_main(bad) == 2
+        assert bad[0] in capsys.readouterr().err
