@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from controllers.pid import PidController
 from controllers.registry import make_controller
 from twin.cli import main
 from twin.errors import InvalidInput
@@ -48,6 +49,7 @@ def _write_waypoints(path, rows, header="t_s,theta_deg,phi_deg"):
 @pytest.mark.render
 def test_same_controller_object_runs_unchanged_with_truth_and_camera(tmp_path):
     ctrl = make_controller("pi")
+    assert isinstance(ctrl, PidController)
     cls, gains = type(ctrl), [p.gains for p in ctrl.planes]
     scenario = step_scenario(40.0, 30.0, duration_s=4.0)
     ends = {}

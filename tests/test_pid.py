@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -390,7 +391,9 @@ def test_simulate_tracking_without_control_is_the_rms_of_the_reference():
 def test_tune_with_a_tracking_task_adds_its_cost():
     plant = fopdt_plant(1.0, 2.0, 0.1)
     task = TrackingTask(sine_reference(0.3, 10.0), 10.0, 0.3, weight=100.0)
-    kwargs = dict(identify_s=20.0, duration_s=10.0, max_evaluations=4, reference_rad=0.3)
+    kwargs: dict[str, Any] = dict(
+        identify_s=20.0, duration_s=10.0, max_evaluations=4, reference_rad=0.3
+    )
     plain = tune(plant, "pi", initial_gains=PidGains(1.0, 0.5), **kwargs)
     both = tune(plant, "pi", initial_gains=PidGains(1.0, 0.5), tracking=task, **kwargs)
     rms = simulate_tracking(plant, PidGains(1.0, 0.5), task.reference, task.duration_s)
