@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "twin.commands.run",
     "twin.commands.hrnn",
     "twin.commands.vision",
+    "twin.commands.tune",
     "twin.commands.bench",
 )
 
