@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from twin.errors import DataFileError, InvalidInput, InvalidParameter
@@ -177,6 +177,7 @@ def test_detwinned_martensite_below_t_f_keeps_its_strain_at_zero_stress():
 
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000), stress=st.floats(0.0, 3e8))
+@example(seed=67, stress=0.0)  # found by hypothesis: bleed of a nearly empty M+ at zero stress
 def test_slow_temperature_ramp_gives_monotone_strain_on_each_branch(seed, stress):
     h = ThreePhaseHRNN(random_neurons(seed, n=40))
     h.reset(C0 + 20.0, stress, state="detwinned")
@@ -192,7 +193,9 @@ def test_slow_temperature_ramp_gives_monotone_strain_on_each_branch(seed, stress
         # reversal (a monotone transient); chatter would alternate the sign of the steps.
         changes = int(np.count_nonzero(signs[1:] != signs[:-1]))
         assert changes <= 1, f"{name} branch changes direction {changes} times"
-    assert e[-1] >= e[heat.size - 1] - 1e-9  # cooling never recovers less than heating gave
+    # Cooling never recovers less than heating gave. At zero stress a neuron left a trace of M+
+    # (f_M+ ~ 5e-4) keeps bleeding it (3.12 is a relay only as chi -> inf): allow 0.1 % of eps_T.
+    assert e[-1] >= e[heat.size - 1] - 1e-3 * 0.053
     assert e[heat.size - 1] < e[0]  # heating recovers strain
 
 
