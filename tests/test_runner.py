@@ -136,3 +136,18 @@ def test_same_seed_gives_bit_identical_log_arrays(tmp_path):
         logs.append(read_log(tmp_path / f"run{k}" / "log.h5")[0])
     for name in LOG_COLUMNS:
         assert np.array_equal(logs[0][name], logs[1][name], equal_nan=True), name
+
+
+def test_open_loop_duty_table_passes_the_safety_guard(tmp_path):
+    # both tendons of the xz pair at once: the guard keeps the larger duty and flags the step
+    csv = write_csv(tmp_path / "in.csv", ["0,0.8,0.3,0,0", "1.0,0,0,0,0"])
+    summary = run_open_loop(
+        get_scenario("open-loop", input_path=csv),
+        TwinParams(),
+        tmp_path / "run",
+        neurons=small_material(),
+    )
+    log, _ = read_log(tmp_path / "run" / "log.h5")
+    assert np.all(log["duty"][1:50, 1] == 0.0) and np.all(log["duty"][1:50, 0] == 0.8)
+    assert np.all(log["safety_flags"][1:50] & 4)
+    assert summary["safety_events"]["events"]

@@ -88,8 +88,16 @@ def run_open_loop(
     progress: bool | None = None,
     neurons: ThreePhaseNeurons | None = None,
 ) -> dict[str, Any]:
-    """Run ``scenario`` open loop; writes ``log.h5``, ``summary.json`` and plots in ``out_dir``."""
+    """Run ``scenario`` open loop; writes ``log.h5``, ``summary.json`` and plots in ``out_dir``.
+
+    Duty tables pass the :class:`SafetyGuard` like every controller (clamp, one tendon per pair,
+    temperature limit); the thesis' constant-current characterisation pulses (``pulse-*``) drive the
+    wires as the thesis did, unguarded, and say so in the summary (0.32 A peaks near 100 C).
+    """
+    from twin.io.safety import SafetyGuard
+
     check_writable(out_dir)
+    guard = SafetyGuard.from_params(params)
     tw = Twin(params, neurons, seed=seed)
     n_periods = int(round(scenario.duration_s / tw.control_period_s))
     attrs = {
@@ -114,11 +122,13 @@ def run_open_loop(
         rec.append(_row(tw))
         for _ in tqdm(range(n_periods), disable=not show, unit="step", desc=scenario.name):
             u = scenario.input_at(tw.time_s)
+            flags = 0
             if scenario.input_kind == "current":
                 tw.step(current_a=u)
             else:
+                u, flags = guard.apply(u, tw.time_s, tw.thermal.temperature_k)
                 tw.step(u)
-            rec.append(_row(tw))
+            rec.append({**_row(tw), "safety_flags": flags})
             summary["duration_s"] = tw.time_s
         wall = time.perf_counter() - wall0
         log = rec.arrays()
@@ -127,6 +137,9 @@ def run_open_loop(
             wall_time_s=wall,
             real_time_factor=tw.time_s / wall if wall > 0 else float("inf"),
             max_temperature_c=np.max(log["temperature_c"], axis=0).tolist(),
+            safety_events=guard.summary()
+            if scenario.input_kind == "duty"
+            else "off: constant-current characterisation (thesis 2.7)",
         )
         if scenario.pulse_period_s is not None:
             summary.update(
