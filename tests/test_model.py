@@ -183,3 +183,9 @@ def test_malformed_scene_file_is_a_model_error(tmp_path):
     bad.write_text("<mujoco><worldbody><body></mujoco>")
     with pytest.raises(ModelError, match="cannot compile"):
         compile_scene(path=bad)
+
+
+def test_a_tip_ball_larger_than_the_last_link_still_compiles():
+    p = PARAMS.replace(rig={"tip_marker_diameter_m": 6e-3})
+    m = compile_scene(p)
+    assert m.geom("tip_marker").size[0] == pytest.approx(3e-3)

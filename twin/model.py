@@ -137,6 +137,21 @@ def _set_tube_inertia(body: mujoco.MjsBody, length: float, params: TwinParams, m
     body.inertia = [transverse, transverse, m * r2 / 2.0]
 
 
+def _add_visual_capsule(body: mujoco.MjsBody, name: str, length: float, radius: float) -> None:
+    """A massless, contact-free white capsule along the link's z axis from 0 to ``length``."""
+    body.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, 0, 0, 0, length],
+        size=[radius, 0, 0],
+        contype=0,
+        conaffinity=0,
+        group=1,
+        mass=0,
+        material="catheter_white",
+    )
+
+
 def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
     """The catheter alone: options, the link chain, tendon sites, tendons and actuators."""
     lay = chain_layout(params)
@@ -183,31 +198,12 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
                 )
                 j.stiffness[0] = lay.joint_stiffness_nm_rad
                 j.damping[0] = lay.joint_damping_nms_rad
-        body.add_geom(
-            name=f"tube_{i:02d}",
-            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-            fromto=[0, 0, 0, 0, 0, length],
-            size=[tube_r, 0, 0],
-            contype=0,
-            conaffinity=0,
-            group=1,
-            mass=0,
-            material="catheter_white",
-        )
+        _add_visual_capsule(body, f"tube_{i:02d}", length, tube_r)
         # The white assembly stops short of the tip so that no part of it can hide the black tip
         # ball from a side view: its cap ends where the ball begins (only the bare tube joins them).
         body_end = length - marker_r - body_r if i == n_links - 1 else length
-        body.add_geom(
-            name=f"body_{i:02d}",
-            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-            fromto=[0, 0, 0, 0, 0, max(body_end, 0.0)],
-            size=[body_r, 0, 0],
-            contype=0,
-            conaffinity=0,
-            group=1,
-            mass=0,
-            material="catheter_white",
-        )
+        if body_end > 1e-5:  # a ball larger than the last link leaves that link bare
+            _add_visual_capsule(body, f"body_{i:02d}", body_end, body_r)
         first, last = i == 0, i == n_links - 1
         zs = [0.0 if first else lay.site_gap_m, length if last else length - lay.site_gap_m]
         for t in TENDON_NAMES:
