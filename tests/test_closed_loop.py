@@ -217,3 +217,25 @@ def test_tune_command_identifies_the_twin_plane_and_improves_on_its_start(tmp_pa
     for bad in (["--camera-rate", "-1"], ["--duration", "0"], ["--max-evaluations", "0"]):
         assert tune_main(bad) == 2
         assert bad[0] in capsys.readouterr().err
+
+
+def test_camera_run_logs_measured_and_true_tip_and_writes_video_and_frames(tmp_path):
+    out = tmp_path / "run"
+    run_closed_loop(
+        step_scenario(40.0, 30.0, duration_s=1.0),
+        PARAMS,
+        out,
+        make_controller("pi"),
+        sensor="camera",
+        save_frames=True,
+    )
+    log, attrs = read_log(out / "log.h5")
+    assert attrs["sensor"] == "camera"
+    valid = log["measurement_valid"].astype(bool)
+    assert valid.mean() > 0.9
+    # the tracker's tip (held between 5 Hz frames) follows the true tip within the 20 ms hold lag
+    err = np.linalg.norm(log["tip_measured_m"][valid] - log["tip_true_m"][valid], axis=1)
+    assert np.median(err) < 1e-3
+    assert (out / "cameras.mp4").stat().st_size > 1000
+    frames = sorted((out / "frames").glob("cam_xz_*.png"))
+    assert len(frames) == 6  # t = 0, 0.2, ..., 1.0 s at 5 Hz

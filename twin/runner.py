@@ -166,6 +166,7 @@ def run_closed_loop(
     camera_rate_hz: float = DEFAULT_CAMERA_RATE_HZ,
     realism: bool = False,
     video: bool = True,
+    save_frames: bool = False,
     seed: int = 0,
     progress: bool | None = None,
     neurons: ThreePhaseNeurons | None = None,
@@ -189,6 +190,7 @@ def run_closed_loop(
         camera_rate_hz=camera_rate_hz,
         realism=WebcamRealism.typical() if realism else None,
         video_path=out_dir / "cameras.mp4" if (video and sensor == "camera") else None,
+        png_dir=out_dir / "frames" if (save_frames and sensor == "camera") else None,
         seed=seed,
     )
     guard = SafetyGuard.from_params(params)

@@ -119,11 +119,14 @@ def make_sensor(
     camera_rate_hz: float = 5.0,
     realism: WebcamRealism | None = None,
     video_path: Path | None = None,
+    png_dir: Path | None = None,
     seed: int = 0,
 ) -> TruthSensor | CameraSensor:
     """The sensor called ``name`` (``camera`` or ``truth``)."""
     if name == "truth":
         return TruthSensor(twin)
     if name == "camera":
-        return CameraSensor(twin, camera_rate_hz, realism=realism, video_path=video_path, seed=seed)
+        return CameraSensor(
+            twin, camera_rate_hz, realism=realism, video_path=video_path, png_dir=png_dir, seed=seed
+        )
     raise UnknownName(f"unknown sensor {name!r}; expected one of {', '.join(SENSORS)}")

@@ -98,6 +98,7 @@ def _run_closed_loop(args: argparse.Namespace, params, out: Path) -> int:  # typ
         sensor=sensor,
         camera_rate_hz=args.camera_rate,
         realism=args.realism,
+        save_frames=args.save_frames,
         seed=args.seed,
     )
     if args.json:
@@ -148,6 +149,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--camera-rate", type=float, default=DEFAULT_CAMERA_RATE_HZ, help="camera frames per second"
     )
     p.add_argument("--realism", action="store_true", help="webcam noise, blur and gain")
+    p.add_argument(
+        "--save-frames", action="store_true", help="closed loop: PNG frames per view in frames/"
+    )
     p.add_argument("--theta", type=float, default=None, help="step/circle: theta reference [deg]")
     p.add_argument("--phi", type=float, default=None, help="step: phi reference [deg]")
     p.add_argument("--file", default=None, help="waypoints CSV: t_s, theta_deg, phi_deg")
