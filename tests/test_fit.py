@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from twin.errors import InvalidParameter
+from twin.errors import InvalidInput, InvalidParameter
 from twin.sma.data import IsobaricCurve, read_isobaric
 from twin.sma.fit import (
+    HELD_OUT_SLOPE_MPA_K,
     LOOP_MARGIN,
     NeuronRanges,
     curve_errors,
@@ -25,6 +26,8 @@ from twin.sma.fit import (
     neuron_strains_with_sensitivity,
     predict_strain,
     sample_neurons,
+    slope_range_from_curves,
+    transition_temperatures,
 )
 from twin.sma.hrnn import ThreePhaseNeurons
 
@@ -225,15 +228,49 @@ def test_interpolation_baseline_is_exact_for_strain_linear_in_stress():
     assert mode == "extrapolation"
 
 
-@pytest.fixture(scope="module")
-def holdouts():
+def _synthetic_loop(stress_mpa: float, slope_mpa_k: float) -> IsobaricCurve:
+    """A smooth heating/cooling loop whose every level moves 1 / slope K per MPa."""
+    t_c = np.r_[np.linspace(30, 140, 400), np.linspace(140, 30, 400)]
+    shift = stress_mpa / slope_mpa_k
+    heat = 0.04 / (1 + np.exp((t_c[:400] - 70 - shift) / 3))
+    cool = 0.03 / (1 + np.exp((t_c[400:] - 50 - shift) / 3))  # recovers less: own reference
+    return IsobaricCurve("", t_c + 273.15, np.r_[heat, cool], np.full(800, stress_mpa * 1e6))
+
+
+def test_transition_temperatures_read_each_branch_level():
+    c = _synthetic_loop(0.0, 10.0)
+    levels = transition_temperatures(c, (0.9, 0.5, 0.1))
+    # heating 0.04 S(-(T - 70)/3) crosses q at T = 70 + 3 ln(1/q - 1); cooling around 50 C
+    expect = 3.0 * np.log(1.0 / np.array([0.9, 0.5, 0.1]) - 1.0)
+    np.testing.assert_allclose(levels["heating"] - 273.15, 70 + expect, atol=0.3)
+    np.testing.assert_allclose(levels["cooling"] - 273.15, 50 + expect, atol=0.3)
+
+
+def test_slope_range_recovers_the_stress_shift_of_synthetic_loops():
+    lo, hi = slope_range_from_curves([_synthetic_loop(s, 12.0) for s in (50.0, 100.0, 200.0)])
+    assert lo == pytest.approx(12.0, rel=0.05) and hi == pytest.approx(12.0, rel=0.05)
+    lo, hi = slope_range_from_curves([_synthetic_loop(s, 12.0) for s in (50, 200)], pad=0.1)
+    assert lo == pytest.approx(0.9 * 12.0, rel=0.05) and hi == pytest.approx(1.1 * 12.0, rel=0.05)
+    with pytest.raises(InvalidInput, match="two or more stresses"):
+        slope_range_from_curves([_synthetic_loop(50.0, 12.0)])
+
+
+def test_flexinol_transitions_shift_within_the_held_out_slope_range():
+    # the measured shifts (0.055-0.15 K/MPa) are what HELD_OUT_SLOPE_MPA_K is drawn around
+    lo, hi = slope_range_from_curves(_curves())
+    assert 6.0 < lo < HELD_OUT_SLOPE_MPA_K[0] < hi < HELD_OUT_SLOPE_MPA_K[1]
+
+
+def _holdout_rows(ranges: NeuronRanges | None) -> dict[str, dict[str, Any]]:
     """Fit on two real curves, predict the third, each way round (small, seeded fits)."""
     curves = _curves()
     rows = {}
     for h in range(3):
         fitted = [c for i, c in enumerate(curves) if i != h]
         held = curves[h]
-        fit = fit_three_phase(fitted, n_neurons=200, rounds=12, seed=0, max_step_k=0.2)
+        fit = fit_three_phase(
+            fitted, n_neurons=200, rounds=12, seed=0, max_step_k=0.2, ranges=ranges
+        )
         base, mode = interpolation_baseline(held, fitted)
         rows[held.label] = {
             "held": curve_errors(predict_strain(fit.neurons, held, 0.2), held)["rmse_strain"],
@@ -244,12 +281,45 @@ def holdouts():
     return rows
 
 
+@pytest.fixture(scope="module")
+def holdouts():
+    return _holdout_rows(None)
+
+
+@pytest.fixture(scope="module")
+def holdouts_bounded_slope():
+    return _holdout_rows(
+        NeuronRanges(slope_mpa_k=HELD_OUT_SLOPE_MPA_K, margin_pa=LOOP_MARGIN / 1e-6)
+    )
+
+
 @pytest.mark.parametrize("label", ["50MPa", "100MPa", "200MPa"])
 def test_held_out_real_curve_beats_stress_interpolation(holdouts, label):
     row = holdouts[label]
     assert row["mode"] == ("interpolation" if label == "100MPa" else "extrapolation")
     assert row["held"] < row["baseline"]
     assert max(row["fitted"]) < 7e-4
+
+
+# measured (seeds 0-2, these settings): 50 MPa 1.62-1.67e-3, 100 MPa 7.0-7.1e-4,
+# 200 MPa 1.14-1.20e-3; fitted curves <= 8.0e-4. Default box: 1.50-1.58e-3, 8.7-9.2e-4, 2.3-3.0e-3.
+HELD_OUT_BARS = {"50MPa": 1.9e-3, "100MPa": 8.5e-4, "200MPa": 1.4e-3}
+
+
+@pytest.mark.parametrize("label", ["50MPa", "100MPa", "200MPa"])
+def test_bounded_slopes_generalise_within_measured_bars(holdouts_bounded_slope, label):
+    row = holdouts_bounded_slope[label]
+    assert row["held"] < HELD_OUT_BARS[label]
+    assert row["held"] < row["baseline"] / 3
+    assert max(row["fitted"]) < 9e-4
+
+
+def test_bounded_slopes_beat_the_default_box_where_stress_shifts_matter(
+    holdouts, holdouts_bounded_slope
+):
+    # the 200 MPa extrapolation halves (measured 2.0-2.6x) and 100 MPa interpolation improves
+    assert holdouts_bounded_slope["200MPa"]["held"] < holdouts["200MPa"]["held"] / 1.6
+    assert holdouts_bounded_slope["100MPa"]["held"] < 0.9 * holdouts["100MPa"]["held"]
 
 
 @pytest.mark.slow

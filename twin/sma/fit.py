@@ -50,6 +50,8 @@ __all__ = [
     "InputSchedule",
     "input_schedule",
     "sample_neurons",
+    "transition_temperatures",
+    "slope_range_from_curves",
     "neuron_strains",
     "neuron_strains_with_sensitivity",
     "predict_strain",
@@ -57,6 +59,7 @@ __all__ = [
     "FitResult",
     "fit_three_phase",
     "LOOP_MARGIN",
+    "HELD_OUT_SLOPE_MPA_K",
     "interpolation_baseline",
 ]
 
@@ -270,6 +273,17 @@ neuron at zero stress detwins by S(-chi_m sigma_M+/-) per update and a detwinned
 when the twin updates the HRNN at 1 kHz for minutes (mujoco-modeling.md 6: the bleed)."""
 
 
+HELD_OUT_SLOPE_MPA_K = (8.0, 20.0)
+"""a_f range [MPa/K] for fits meant to predict stress levels they were not fitted on.
+
+The default box (3-20 MPa/K) lets a fit on two Flexinol curves use slopes of 3-7 MPa/K that match
+those curves but shift their transitions 0.14-0.33 K/MPa, where the data's onsets, middles and
+ends move 0.055-0.15 K/MPa (:func:`slope_range_from_curves`: 6.7-18.3 MPa/K); extrapolated to
+200 MPa the heating onset and end then come 9-11 K late. Drawing a_f from 8-20 MPa/K halves the
+200 MPa held-out RMSE and cuts the 100 MPa one by a quarter (models/materials/README.md, held-out
+curves), at the cost of a worse fit to the curves fitted (up to 8e-4 instead of 5.5e-4)."""
+
+
 @dataclass(frozen=True)
 class NeuronRanges:
     """Box from which random neurons are drawn, in coordinates that suit isobaric data.
@@ -359,6 +373,75 @@ def sample_neurons(
     raise InvalidParameter(
         f"NeuronRanges: almost no neuron in the box meets its constraints: {ranges}"
     )
+
+
+def transition_temperatures(
+    curve: IsobaricCurve, levels: Sequence[float] = (0.9, 0.5, 0.1)
+) -> dict[str, np.ndarray]:
+    """Temperatures [K] at which each branch of a curve crosses fractions of its cold strain.
+
+    The heating branch (up to the hottest sample) is read where the strain first falls below
+    ``q`` times its first sample's strain; the cooling branch where it first rises above ``q``
+    times its last sample's strain. Level 0.9 on heating is the onset of recovery, on cooling
+    the end of the forward transformation.
+
+    Returns:
+        ``{"heating": (len(levels),), "cooling": (len(levels),)}``; NaN where never crossed.
+    """
+    i_hot = int(np.argmax(curve.temperature_k))
+    out: dict[str, np.ndarray] = {}
+    for name, sl, cold in (
+        ("heating", slice(0, i_hot + 1), float(curve.strain[0])),
+        ("cooling", slice(i_hot, None), float(curve.strain[-1])),
+    ):
+        t, e = curve.temperature_k[sl], curve.strain[sl]
+        temps = []
+        for q in levels:
+            hit = (
+                np.flatnonzero(e < q * cold) if name == "heating" else np.flatnonzero(e > q * cold)
+            )
+            temps.append(float(t[hit[0]]) if hit.size else math.nan)
+        out[name] = np.asarray(temps)
+    return out
+
+
+def slope_range_from_curves(
+    curves: Sequence[IsobaricCurve],
+    levels: Sequence[float] = (0.9, 0.5, 0.1),
+    pad: float = 0.0,
+) -> tuple[float, float]:
+    """Range of the neuron slope a_f [MPa/K] that the curves' own stress shifts call for.
+
+    Each neuron's heating and cooling thresholds move by 1 / a_f per unit stress ((3.17), (3.18)
+    with (3.20)-(3.22)), so the shift dT/dsigma of each transition level (onset, middle, end; see
+    :func:`transition_temperatures`) between curves neighbouring in stress is one a_f the
+    network needs. The range spans those, widened by the factor ``1 +/- pad``. Drawing the neurons
+    from it (``NeuronRanges(slope_mpa_k=...)``) keeps a fit on few stress levels from using
+    slopes that match the fitted curves but shift wrongly at other stresses (models/materials
+    README: held-out curves).
+
+    Raises:
+        InvalidInput: Fewer than two curves of distinct stress, or no positive shift measured.
+    """
+    if not (math.isfinite(pad) and 0.0 <= pad < 1.0):
+        raise InvalidParameter(f"slope_range_from_curves: pad = {pad!r}; need 0 <= pad < 1")
+    ordered = sorted(curves, key=lambda c: c.nominal_stress_pa)
+    if len(ordered) < 2 or ordered[0].nominal_stress_pa == ordered[-1].nominal_stress_pa:
+        raise InvalidInput("slope_range_from_curves: needs curves at two or more stresses")
+    slopes: list[float] = []
+    for a, b in zip(ordered[:-1], ordered[1:], strict=True):
+        ds_mpa = (b.nominal_stress_pa - a.nominal_stress_pa) / 1e6
+        if ds_mpa <= 0:
+            continue
+        ta, tb = transition_temperatures(a, levels), transition_temperatures(b, levels)
+        for branch in ("heating", "cooling"):
+            dt = tb[branch] - ta[branch]
+            slopes.extend(float(ds_mpa / d) for d in dt if math.isfinite(d) and d > 0)
+    if not slopes:
+        raise InvalidInput(
+            "slope_range_from_curves: no transition moves to higher temperature with stress"
+        )
+    return min(slopes) * (1.0 - pad), max(slopes) * (1.0 + pad)
 
 
 @dataclass(frozen=True)
