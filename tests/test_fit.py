@@ -213,6 +213,17 @@ def test_refinement_lowers_the_training_cost():
     assert np.all(p.width_pa - p.sigma_twinned_pa >= 25e6 - 1e-3)
 
 
+def test_refinement_keeps_the_austenite_weight_non_negative():
+    # unconstrained, LM drove sum w^2 to 1.07 here and the weights scaled back afterwards fitted
+    # 1.5-1.8e-3 instead of 4.3-4.9e-4 (measured)
+    c = [_thin(x, 3) for x in _curves()[:2]]
+    fit = fit_three_phase(c, n_neurons=100, rounds=6, max_step_k=0.5, refine=True, seed=0)
+    assert fit.lm is not None
+    n = fit.lm.x.size // 5
+    assert float(np.sum(fit.lm.x[:n] ** 2)) <= 1.0 + 1e-3
+    assert max(e["rmse_strain"] for e in fit.errors.values()) < 6e-4
+
+
 def test_interpolation_baseline_is_exact_for_strain_linear_in_stress():
     t = np.r_[np.linspace(300, 410, 50), np.linspace(410, 300, 50)]
     shape = np.r_[np.linspace(1, 0, 50), np.linspace(0, 1, 50) ** 2]

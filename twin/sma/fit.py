@@ -906,7 +906,10 @@ def _refine(
     """LM on (w, T_f, a_f, sigma_M+/-, Delta sigma) of the weighted neurons, exact Jacobian.
 
     Delta sigma enters as sigma_M+/- + g with g >= m, so the loop margins (and T_f >= its bound)
-    are box bounds that LM keeps by projection."""
+    are box bounds that LM keeps by projection. With a normalisation, sum w^2 <= 1 (the fixed
+    austenite neuron's weight 1 - sum w^2 >= 0, (3.10)) is kept by a penalty row
+    sqrt(n_train) * max(0, sum w^2 - 1): without it LM drove sum w^2 to 1.17 on the 50 + 100 MPa
+    curves, and scaling the weights back afterwards took the fit from 3e-4 to 3.4e-3."""
     n = w2.size
     ea = material["e_austenite_pa"]
     ref = np.concatenate([_reference(c, ea) for c in curves])
@@ -959,10 +962,22 @@ def _refine(
             np.full(n, max(m_mpa, 1.0)),
         ]
     )
+    penalty = math.sqrt(float(np.count_nonzero(tr))) if normalisation != "none" else 0.0
+
+    def train_residual(x: np.ndarray) -> np.ndarray:
+        excess = max(0.0, float(np.sum(x[:n] ** 2)) - 1.0)
+        return np.append(full_residual(x)[tr], penalty * excess)
+
+    def train_jacobian(x: np.ndarray) -> np.ndarray:
+        row = np.zeros((1, x.size))
+        if float(np.sum(x[:n] ** 2)) > 1.0:
+            row[0, :n] = penalty * 2.0 * x[:n]
+        return np.vstack([full_jacobian(x)[tr], row])
+
     result = levenberg_marquardt(
-        lambda x: full_residual(x)[tr],
+        train_residual,
         x0,
-        lambda x: full_jacobian(x)[tr],
+        train_jacobian,
         validation=lambda x: full_residual(x)[va],
         lower=lower,
         max_epochs=epochs,
