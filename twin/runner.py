@@ -79,6 +79,48 @@ def _row(tw: Twin) -> dict[str, Any]:
     }
 
 
+def _run_header(
+    name: str,
+    description: str,
+    params: TwinParams,
+    seed: int,
+    options: dict[str, Any],
+    **extra: Any,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The log attributes (what replays the run) and the summary's opening keys of one run.
+
+    ``extra`` (controller, sensor, ...) goes into both.
+    """
+    attrs = {
+        "model_xml": build_scene_spec(params).to_xml(),
+        "params_json": json.dumps(params.to_dict()),
+        "scenario": name,
+        "seed": seed,
+        **{k: v for k, v in extra.items() if v is not None},
+    }
+    summary: dict[str, Any] = {
+        "scenario": name,
+        "description": description,
+        **extra,
+        "seed": seed,
+        "complete": False,
+        "duration_s": 0.0,
+        "versions": versions(),
+        **options,
+    }
+    return attrs, summary
+
+
+def _run_totals(tw: Twin, wall_s: float, log: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Summary keys every run has: simulated and wall time, real-time factor, peak temperatures."""
+    return {
+        "duration_s": tw.time_s,
+        "wall_time_s": wall_s,
+        "real_time_factor": tw.time_s / wall_s if wall_s > 0 else float("inf"),
+        "max_temperature_c": np.max(log["temperature_c"], axis=0).tolist(),
+    }
+
+
 def run_open_loop(
     scenario: Scenario,
     params: TwinParams,
@@ -100,21 +142,9 @@ def run_open_loop(
     guard = SafetyGuard.from_params(params)
     tw = Twin(params, neurons, seed=seed)
     n_periods = int(round(scenario.duration_s / tw.control_period_s))
-    attrs = {
-        "model_xml": build_scene_spec(params).to_xml(),
-        "params_json": json.dumps(params.to_dict()),
-        "scenario": scenario.name,
-        "seed": seed,
-    }
-    summary: dict[str, Any] = {
-        "scenario": scenario.name,
-        "description": scenario.description,
-        "seed": seed,
-        "complete": False,
-        "duration_s": 0.0,
-        "versions": versions(),
-        **scenario.options,
-    }
+    attrs, summary = _run_header(
+        scenario.name, scenario.description, params, seed, scenario.options
+    )
     show = sys.stderr.isatty() if progress is None else progress
     wall0 = time.perf_counter()
     with sigterm_as_interrupt(), RunRecorder(out_dir, attrs) as rec:
@@ -133,10 +163,7 @@ def run_open_loop(
         wall = time.perf_counter() - wall0
         log = rec.arrays()
         summary.update(
-            duration_s=tw.time_s,
-            wall_time_s=wall,
-            real_time_factor=tw.time_s / wall if wall > 0 else float("inf"),
-            max_temperature_c=np.max(log["temperature_c"], axis=0).tolist(),
+            _run_totals(tw, wall, log),
             safety_events=guard.summary()
             if scenario.input_kind == "duty"
             else "off: constant-current characterisation (thesis 2.7)",
@@ -196,27 +223,16 @@ def run_closed_loop(
     guard = SafetyGuard.from_params(params)
     controller.reset()
     n_periods = int(round(scenario.duration_s / tw.control_period_s))
-    attrs = {
-        "model_xml": build_scene_spec(params).to_xml(),
-        "params_json": json.dumps(params.to_dict()),
-        "scenario": scenario.name,
-        "controller": str(getattr(controller, "name", type(controller).__name__)),
-        "sensor": sensor,
-        "seed": seed,
-    }
-    summary: dict[str, Any] = {
-        "scenario": scenario.name,
-        "description": scenario.description,
-        "controller": attrs["controller"],
-        "sensor": sensor,
-        "camera_rate_hz": camera_rate_hz if sensor == "camera" else None,
-        "seed": seed,
-        "complete": False,
-        "duration_s": 0.0,
-        "versions": versions(),
-        "reference_clipped_rows": scenario.clipped_rows,
-        **scenario.options,
-    }
+    attrs, summary = _run_header(
+        scenario.name,
+        scenario.description,
+        params,
+        seed,
+        {"reference_clipped_rows": scenario.clipped_rows, **scenario.options},
+        controller=str(getattr(controller, "name", type(controller).__name__)),
+        sensor=sensor,
+        camera_rate_hz=camera_rate_hz if sensor == "camera" else None,
+    )
     show = sys.stderr.isatty() if progress is None else progress
     controller_s: list[float] = []
     wall0 = time.perf_counter()
@@ -241,9 +257,8 @@ def run_closed_loop(
             wall = time.perf_counter() - wall0
             log = rec.arrays()
             summary.update(
-                _closed_loop_metrics(scenario, params, log),
-                wall_time_s=wall,
-                real_time_factor=tw.time_s / wall if wall > 0 else float("inf"),
+                _run_totals(tw, wall, log),
+                **_closed_loop_metrics(scenario, params, log),
                 controller_time_ms_p99=float(np.percentile(controller_s, 99) * 1e3)
                 if controller_s
                 else 0.0,
@@ -284,7 +299,6 @@ def _closed_loop_metrics(
 ) -> dict[str, Any]:
     t = log["t_s"]
     out: dict[str, Any] = {
-        "max_temperature_c": np.max(log["temperature_c"], axis=0).tolist(),
         "energy_j": tendon_energy_j(
             t,
             log["current_a"],

@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from twin.arcplot import run_arc
-from twin.params import load_params
+from twin.errors import InvalidInput
+from twin.params import TwinParams, load_params
 from twin.record import check_writable
 from twin.runner import DEFAULT_CAMERA_RATE_HZ, run_closed_loop, run_open_loop
 from twin.scenarios import (
@@ -72,7 +73,7 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_closed_loop(args: argparse.Namespace, params, out: Path) -> int:  # type: ignore[no-untyped-def]
+def _run_closed_loop(args: argparse.Namespace, params: TwinParams, out: Path) -> int:
     # The CLI is the one place where the simulator side meets the controllers package: it turns a
     # controller name into an object; twin.runner only sees the Controller protocol.
     from controllers.registry import make_controller
@@ -87,8 +88,6 @@ def _run_closed_loop(args: argparse.Namespace, params, out: Path) -> int:  # typ
     controller = make_controller(args.controller)
     sensor = "truth" if args.no_render else args.sensor
     if not (0 < args.camera_rate <= 60):
-        from twin.errors import InvalidInput
-
         raise InvalidInput(f"--camera-rate {args.camera_rate!r} Hz: allowed (0, 60]")
     summary = run_closed_loop(
         scenario,
