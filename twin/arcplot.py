@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from twin import kinematics  # noqa: E402
 from twin.params import TwinParams  # noqa: E402
+from twin.record import write_summary  # noqa: E402
 from twin.statics import BEND_PHI_RAD, ArcResult, arc_check  # noqa: E402
 
 __all__ = ["run_arc"]
@@ -76,5 +76,5 @@ def run_arc(params: TwinParams, out_dir: Path) -> dict:
         "max_tip_error_percent_l": max(r.tip_error_percent_l for r in results),
         "cases": rows,
     }
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    write_summary(out_dir, summary)
     return summary

@@ -21,7 +21,7 @@ import numpy as np
 
 from twin.errors import InvalidInput
 
-__all__ = ["LOG_COLUMNS", "RunRecorder", "check_writable", "read_log"]
+__all__ = ["LOG_COLUMNS", "RunRecorder", "check_writable", "read_log", "write_summary"]
 
 LOG_COLUMNS: dict[str, tuple[int, ...]] = {
     "t_s": (),
