@@ -191,7 +191,8 @@ class Twin:
         # thermal (a, g (1 - a) j) per update length, kept while j is held (one step() call)
         self._drives: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.stress_pa = np.zeros(4)
-        self._apply_coupling()
+        self._coupling_stale = True
+        self._couple(*self.hrnn.linearisation(), self.strain())
         mujoco.mj_forward(self.model, self.data)
         self._begin_updates()
         self._update_hrnn(0.0)
@@ -322,37 +323,18 @@ class Twin:
             sigma = np.maximum((strain - x) / c, 0.0)
             self.data.ctrl[:] = sigma * self._area_m2
 
-    def _apply_coupling(self) -> None:
-        c, x = self.hrnn.linearisation()
-        if self.params.loop.coupling == "spring":
-            self.model.tendon_stiffness[:] = self._area_m2 / (c * self._length_m)
-            self.model.tendon_lengthspring[:, 0] = 0.0
-            self.model.tendon_lengthspring[:, 1] = self._straight_length_m - self._length_m * (
-                self.prestrain - x
-            )
-        else:
-            sigma = np.maximum((self.strain() - x) / c, 0.0)
-            self.data.ctrl[:] = sigma * self._area_m2
-
-    def _check_duty(self, duty: np.ndarray) -> np.ndarray:
-        d = np.asarray(duty, dtype=float)
-        if d.shape != (4,):
-            raise InvalidInput(f"duty: shape {d.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
-        for name, v in zip(TENDON_NAMES, d.tolist(), strict=True):
-            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise InvalidInput(f"duty of tendon {name} = {v!r}: must be in [0, 1]")
-        return d
-
-    def _check_current(self, current: np.ndarray) -> np.ndarray:
-        c = np.asarray(current, dtype=float)
-        if c.shape != (4,):
-            raise InvalidInput(f"current: shape {c.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
-        for name, v in zip(TENDON_NAMES, c.tolist(), strict=True):
-            if not (math.isfinite(v) and 0.0 <= v <= MAX_CURRENT_A):
+    @staticmethod
+    def _check_inputs(values: np.ndarray, what: str, high: float, unit: str = "") -> np.ndarray:
+        """Four finite per-tendon inputs in [0, high], or :class:`InvalidInput` naming the tendon."""
+        v = np.asarray(values, dtype=float)
+        if v.shape != (4,):
+            raise InvalidInput(f"{what}: shape {v.shape}; expected 4 values (xz+, xz-, yz+, yz-)")
+        for name, x in zip(TENDON_NAMES, v.tolist(), strict=True):
+            if not (math.isfinite(x) and 0.0 <= x <= high):
                 raise InvalidInput(
-                    f"current of tendon {name} = {v!r} A: must be in [0, {MAX_CURRENT_A}] A"
+                    f"{what} of tendon {name} = {x!r}{unit}: must be in [0, {high:g}]{unit}"
                 )
-        return c
+        return v
 
     def step(self, duty: np.ndarray | None = None, *, current_a: np.ndarray | None = None) -> None:
         """Advance one control period with a PWM duty [0, 1] or constant currents [A] per tendon.
@@ -364,11 +346,11 @@ class Twin:
             raise InvalidInput("give exactly one of duty and current_a")
         i_max = self.params.thermal.max_current_a
         if duty is not None:
-            self.duty = self._check_duty(duty)
+            self.duty = self._check_inputs(duty, "duty", 1.0)
             self._current_squared = self.duty * i_max**2
             self.current_a = np.sqrt(self._current_squared)
         else:
-            self.current_a = self._check_current(current_a)  # type: ignore[arg-type]
+            self.current_a = self._check_inputs(current_a, "current", MAX_CURRENT_A, " A")  # type: ignore[arg-type]
             self._current_squared = self.current_a**2
             self.duty = np.minimum(self._current_squared / i_max**2, 1.0)
         h = self.params.sim.timestep_s
