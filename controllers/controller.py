@@ -5,7 +5,7 @@ once per control period ``Ts`` by whoever runs the loop (the twin's run loop or 
 and answers four duties in [0, 1] in the project's tendon order ``xz+, xz-, yz+, yz-``
 (architecture.md). The same controller object therefore runs on the twin and on the rig; what it
 may import is limited to ``twin.measurement``, ``twin.kinematics``, ``twin.params`` and
-``twin.errors`` (a test checks this), never ``twin.sim``.
+``twin.errors`` (a test checks this), never ``twin.sim.catheter``.
 
 Example:
     >>> ctrl = make_controller("pid-thesis")       # controllers.registry

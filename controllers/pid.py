@@ -97,7 +97,7 @@ SURROGATE_GAINS: dict[str, PidGains] = {
 
 _TWIN_PROVENANCE = (
     "tune() on the twin's xz plane, 5 Hz held truth, step 45 deg + circle plane, 60 runs from "
-    "SURROGATE_GAINS: python -m twin.commands.tune --kind {kind} --max-evaluations 60 "
+    "SURROGATE_GAINS: python -m twin.app.commands.tune --kind {kind} --max-evaluations 60 "
     "(docs/controllers.md, 2026-12-13)"
 )
 
@@ -109,7 +109,7 @@ TWIN_TUNED_GAINS: dict[str, PidGains] = {
     ),
 }
 """The registry's "pi" and "pid" presets, tuned on the twin (per degree: PI Kp 0.609, Ki 0.170;
-PID Kp 0.626, Ki 0.130, Kd 0.0039). Reproduce with ``python -m twin.commands.tune --kind pi
+PID Kp 0.626, Ki 0.130, Kd 0.0039). Reproduce with ``python -m twin.app.commands.tune --kind pi
 --max-evaluations 60`` (and ``--kind pid``), about 14 min each on one core."""
 
 

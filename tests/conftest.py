@@ -55,7 +55,7 @@ def vision_scene():  # type: ignore[no-untyped-def]
     """(model, data, exact calibration) of the default scene (TwinParams defaults)."""
     import mujoco
 
-    from twin.model import build_scene_spec
+    from twin.model.builder import build_scene_spec
     from twin.params import TwinParams
     from twin.vision.calibration import calibration_from_model
 

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from twin.errors import DataFileError
-from twin.model import build_scene_spec
+from twin.model.builder import build_scene_spec
 from twin.params import TwinParams
+from twin.vision.boards import render_board_images
 from twin.vision.calibration import (
     CameraCalibration,
     ChessboardSpec,
@@ -21,7 +22,6 @@ from twin.vision.calibration import (
     calibrate_from_board_dir,
     calibration_from_model,
     load_calibration,
-    render_board_images,
     save_calibration,
 )
 from twin.vision.render import set_bend
@@ -208,11 +208,11 @@ def test_tracker_with_the_board_calibration_stays_within_0p3_mm(board_dir, model
 
 @pytest.mark.render
 def test_calibrate_cli_from_model_and_from_board_images(board_dir, tmp_path):  # type: ignore[no-untyped-def]
-    from twin.model import write_model_files
+    from twin.model.builder import write_model_files
 
     write_model_files(PARAMS, tmp_path / "model")
     scene = tmp_path / "model" / "scene.xml"
-    base = [sys.executable, "-m", "twin.cli", "calibrate"]
+    base = [sys.executable, "-m", "twin.app.cli", "calibrate"]
     a = subprocess.run(
         base + ["--from-model", str(scene), "--out", str(tmp_path / "a.json")],
         capture_output=True,

@@ -16,17 +16,13 @@ import pytest
 
 from controllers.pid import PidController
 from controllers.registry import make_controller
-from twin.cli import main
+from twin.app.cli import main
+from twin.app.compose import run_on_twin
 from twin.errors import InvalidInput
 from twin.params import load_params
-from twin.record import read_log
-from twin.runner import run_closed_loop
-from twin.scenarios import (
-    THETA_REACHABLE_DEG,
-    get_closed_loop_scenario,
-    read_waypoints_csv,
-    step_scenario,
-)
+from twin.records.log import read_log
+from twin.run.scenarios import make_scenario, step_scenario
+from twin.run.tables import THETA_REACHABLE_DEG, read_waypoints_csv
 
 PARAMS = load_params()
 
@@ -55,7 +51,7 @@ def test_same_controller_object_runs_unchanged_with_truth_and_camera(tmp_path):
     ends = {}
     for sensor in ("truth", "camera"):
         out = tmp_path / sensor
-        summary = run_closed_loop(scenario, PARAMS, out, ctrl, sensor=sensor, video=False)
+        summary = run_on_twin(scenario, PARAMS, out, ctrl, sensor=sensor, video=False)
         assert summary["complete"] and summary["sensor"] == sensor
         assert summary["controller"] == "pi"
         log, _ = read_log(out / "log.h5")
@@ -74,9 +70,7 @@ def test_same_controller_object_runs_unchanged_with_truth_and_camera(tmp_path):
 @pytest.mark.parametrize("name", ["pi", "pid"])
 def test_truth_step_rises_within_5_s_to_the_reference_in_both_planes(tmp_path, name):
     scenario = step_scenario(60.0, 45.0, duration_s=16.0)
-    summary = run_closed_loop(
-        scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="truth"
-    )
+    summary = run_on_twin(scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="truth")
     log, _ = read_log(tmp_path / "run" / "log.h5")
     assert summary["rise_time_s"] <= 5.0
     # within 1.5 deg after 16 s (the 20 s thermal mode still creeps; the full bar is the slow test)
@@ -90,7 +84,7 @@ def test_truth_step_rises_within_5_s_to_the_reference_in_both_planes(tmp_path, n
 def test_truth_step_with_off_controller_does_not_move(tmp_path):
     # guards the test above: the rise there is the controller's doing, not the scenario's
     scenario = step_scenario(60.0, 45.0, duration_s=2.0)
-    summary = run_closed_loop(
+    summary = run_on_twin(
         scenario, PARAMS, tmp_path / "run", make_controller("off"), sensor="truth"
     )
     log, _ = read_log(tmp_path / "run" / "log.h5")
@@ -161,7 +155,7 @@ def test_unreachable_waypoints_are_clipped_and_counted_in_the_summary(tmp_path):
 
 def test_reachable_waypoints_report_no_clipping(tmp_path):
     path = _write_waypoints(tmp_path / "w.csv", ["0,0,0", "1,90,0", "2,40,30"])
-    sc = get_closed_loop_scenario("waypoints", path=path)
+    sc = make_scenario("waypoints", waypoints_path=path)
     assert sc.clipped_rows == 0
     assert sc.reference_at(1.0)[0] == pytest.approx(math.radians(90.0))
 
@@ -173,8 +167,8 @@ def test_reachable_waypoints_report_no_clipping(tmp_path):
 @pytest.mark.render
 @pytest.mark.parametrize("name", ["pi", "pid"])
 def test_camera_step_meets_the_thesis_bars(tmp_path, name):
-    scenario = get_closed_loop_scenario("step")
-    summary = run_closed_loop(
+    scenario = make_scenario("step")
+    summary = run_on_twin(
         scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="camera", video=False
     )
     assert summary["camera_rate_hz"] == 5.0 and summary["seed"] == 0
@@ -188,8 +182,8 @@ def test_camera_step_meets_the_thesis_bars(tmp_path, name):
 @pytest.mark.render
 @pytest.mark.parametrize("name", ["pi", "pid"])
 def test_camera_circle_meets_the_tracking_bars(tmp_path, name):
-    scenario = get_closed_loop_scenario("circle")
-    summary = run_closed_loop(
+    scenario = make_scenario("circle")
+    summary = run_on_twin(
         scenario, PARAMS, tmp_path / "run", make_controller(name), sensor="camera", video=False
     )
     assert summary["rms_error_theta_deg"] <= 1.0
@@ -201,7 +195,7 @@ def test_camera_circle_meets_the_tracking_bars(tmp_path, name):
 
 
 def test_tune_command_identifies_the_twin_plane_and_improves_on_its_start(tmp_path, capsys):
-    from twin.commands.tune import main as tune_main
+    from twin.app.commands.tune import main as tune_main
 
     out = tmp_path / "tune.json"
     args = ["--kind", "pi", "--identify", "8", "--duration", "3", "--max-evaluations", "3"]
@@ -221,7 +215,7 @@ def test_tune_command_identifies_the_twin_plane_and_improves_on_its_start(tmp_pa
 
 def test_camera_run_logs_measured_and_true_tip_and_writes_video_and_frames(tmp_path):
     out = tmp_path / "run"
-    run_closed_loop(
+    run_on_twin(
         step_scenario(40.0, 30.0, duration_s=1.0),
         PARAMS,
         out,

@@ -31,7 +31,7 @@ from twin.sma.fit import (
 )
 from twin.sma.hrnn import ThreePhaseNeurons
 
-DATA = Path(__file__).resolve().parents[1] / "models" / "materials" / "data"
+DATA = Path(__file__).resolve().parents[1] / "twin" / "data" / "flexinol"
 MAT: dict[str, Any] = {"chi_m_per_pa": 1e-6, "chi_a_per_k": 5.0}
 
 

@@ -1,4 +1,4 @@
-"""Tests of ``catheter-twin hrnn fit|eval|calibrate``, run in-process through twin.cli.main."""
+"""Tests of ``catheter-twin hrnn fit|eval|calibrate``, run in-process through twin.app.cli.main."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from twin.cli import main
+from twin.app.cli import main
 
-DATA = Path(__file__).resolve().parents[1] / "models" / "materials" / "data"
+DATA = Path(__file__).resolve().parents[1] / "twin" / "data" / "flexinol"
 FILES = [str(DATA / f"isobaric_{s}MPa.txt") for s in (50, 100, 200)]
 
 

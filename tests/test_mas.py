@@ -22,7 +22,7 @@ from twin.sma.mas import (
     stress_from_strain,
     transition_rates,
 )
-from twin.thermal import SleeveThermal, tendon_resistance_ohm
+from twin.thermal.sleeve import SleeveThermal, tendon_resistance_ohm
 
 MAT = MasMaterial.from_params(SmaParams())
 C0 = 273.15

@@ -25,7 +25,7 @@ from twin.sma.material import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / "models" / "materials" / "data"
+DATA = ROOT / "twin" / "data" / "flexinol"
 K = 273.15
 
 

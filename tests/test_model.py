@@ -9,22 +9,22 @@ import numpy as np
 import pytest
 
 from twin import kinematics as K
-from twin.commands.model import structural_counts
+from twin.app.commands.model import structural_counts
 from twin.errors import ModelError, PhysicsError
-from twin.model import (
-    CATHETER_XML,
-    MODEL_DIR,
-    SCENE_XML,
+from twin.model.builder import (
     catheter_xml,
     chain_layout,
     compile_scene,
     scene_xml,
 )
+from twin.model.physics import step
+from twin.model.statics import arc_check, settle, tension_for_angle
 from twin.params import TwinParams, load_params
-from twin.physics import step
-from twin.statics import arc_check, settle, tension_for_angle
 
 PARAMS = load_params()
+MODEL_DIR = Path(__file__).resolve().parents[1] / "models" / "catheter"
+CATHETER_XML = MODEL_DIR / "catheter.xml"
+SCENE_XML = MODEL_DIR / "scene.xml"
 L = PARAMS.tube.length_m
 A = PARAMS.tendon.offset_m
 

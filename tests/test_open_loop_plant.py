@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from twin.app.compose import run_on_twin
 from twin.params import load_params
-from twin.runner import run_open_loop
-from twin.scenarios import get_scenario
+from twin.run.scenarios import make_scenario
 
 CURRENTS_A = (0.20, 0.24, 0.28, 0.32)
 
@@ -16,8 +16,8 @@ def pulse_slow(tmp_path_factory):
     out = {}
     for current in CURRENTS_A:
         folder = tmp_path_factory.mktemp(f"pulse-slow-{current}")
-        out[current] = run_open_loop(
-            get_scenario("pulse-slow", current_a=current), params, folder / "run", progress=False
+        out[current] = run_on_twin(
+            make_scenario("pulse-slow", current_a=current), params, folder / "run", progress=False
         )
     return out
 
@@ -43,7 +43,7 @@ def test_bend_and_temperature_time_constants_are_reported(pulse_slow):
 
 
 def test_pulse_fast_sixth_cycle_peak_is_340_to_360_k(tmp_path):
-    s = run_open_loop(get_scenario("pulse-fast"), load_params(), tmp_path / "run", progress=False)
+    s = run_on_twin(make_scenario("pulse-fast"), load_params(), tmp_path / "run", progress=False)
     peaks = s["peak_temperature_k_per_cycle"]
     assert len(peaks) >= 8
     assert 340.0 <= peaks[5] <= 360.0  # thesis: about 350 K by the sixth cycle

@@ -27,13 +27,8 @@ import pytest
 
 from twin.errors import InvalidParameter
 from twin.params import CAMERA_NAMES
-from twin.vision.render import (
-    StereoRenderer,
-    VideoRecorder,
-    WebcamRealism,
-    set_bend,
-    side_by_side,
-)
+from twin.records.video import VideoRecorder, side_by_side
+from twin.vision.render import StereoRenderer, WebcamRealism, set_bend
 from twin.vision.tracker import TipTracker
 
 GOLDEN_DIR = Path(__file__).parent / "golden"

@@ -8,7 +8,8 @@ import pytest
 
 from twin.errors import InvalidInput
 from twin.params import TwinParams
-from twin.sim import Twin, install_prestrain
+from twin.sim.catheter import Twin
+from twin.sma.coupling import install_prestrain
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
 
 PARAMS = TwinParams()
@@ -179,7 +180,7 @@ class ReferenceLoop:
         self.tw = tw
 
     def reset(self, seed: int) -> None:
-        from twin.sim import scattered_neurons
+        from twin.sma.coupling import scattered_neurons
 
         tw, p = self.tw, self.tw.params
         neurons, tw.prestrain = scattered_neurons(tw.base_neurons, p, np.random.default_rng(seed))

@@ -294,7 +294,7 @@ def test_track_cli_prints_the_measurement_as_json(bent, vision_scene, tmp_path):
     save_calibration(vision_scene[2], calib_path)
     cv2.imwrite(str(tmp_path / "a.png"), views["cam_xz"])
     cv2.imwrite(str(tmp_path / "b.png"), views["cam_yz"])
-    cmd = [sys.executable, "-m", "twin.cli", "track", "--calib", str(calib_path)]
+    cmd = [sys.executable, "-m", "twin.app.cli", "track", "--calib", str(calib_path)]
     cmd += ["--xz", str(tmp_path / "a.png"), "--yz", str(tmp_path / "b.png"), "--json"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr

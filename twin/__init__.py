@@ -1,13 +1,23 @@
-"""catheter-twin: a MuJoCo digital twin of an SMA-actuated robotic catheter."""
+"""catheter-twin: a MuJoCo digital twin of an SMA-actuated robotic catheter.
 
-import os
+The package is layered (docs/architecture.md): ``twin.model`` (parameters -> MJCF), ``twin.thermal``,
+``twin.sma`` (HRNN tendons and their coupling), ``twin.sim`` (the simulated catheter),
+``twin.vision`` (rendering, the tracker, calibration), ``twin.io`` (the backend protocol, the
+backends, the safety guard), ``twin.run`` (the one control loop, scenarios, sensors),
+``twin.records`` (log, metrics, plots, video) and ``twin.app`` (the command line). This module
+re-exports the shared vocabulary: the parameters and the errors.
 
-# Off-screen rendering needs EGL on a machine without a display; MuJoCo reads this once, when it is
-# first imported, so it is set here before any submodule imports mujoco. A user's choice wins.
-os.environ.setdefault("MUJOCO_GL", "egl")
+Importing it has no side effects: nothing is rendered, no backend is chosen, no environment
+variable is set.
 
+Example:
+    >>> import twin
+    >>> params = twin.load_params()
+    >>> params.tube.length_m
+    0.132
+"""
 
-from twin.errors import (  # noqa: E402
+from twin.errors import (
     DataFileError,
     InvalidInput,
     InvalidParameter,
@@ -16,7 +26,7 @@ from twin.errors import (  # noqa: E402
     TwinError,
     UnknownName,
 )
-from twin.params import TENDON_NAMES  # noqa: E402, TwinParams, load_params, save_params
+from twin.params import TENDON_NAMES, TwinParams, load_params, save_params
 
 __version__ = "0.1.0"
 

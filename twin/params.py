@@ -3,7 +3,7 @@
 One source of truth: the MJCF builder, the thermal model, the SMA tendons, the renderer and the plots
 read the same :class:`TwinParams` object. Defaults are the thesis catheter (Veeramani 2009, Table 2.1,
 see ``../shared/spec/thesis-facts.md``); every field's metadata carries its unit, allowed range and
-source. Parameters load from and save to TOML (default file ``models/catheter/params.toml``).
+source. Parameters load from and save to TOML (default file ``twin/data/params.toml``, package data).
 
 Example:
     >>> p = load_params()                      # the default file
@@ -39,6 +39,7 @@ __all__ = [
     "LoopParams",
     "TwinParams",
     "DEFAULT_PARAMS_FILE",
+    "PACKAGE_DATA_DIR",
     "load_params",
     "save_params",
     "tendon_index",
@@ -49,8 +50,10 @@ TENDON_NAMES: tuple[str, str, str, str] = ("xz+", "xz-", "yz+", "yz-")
 
 CAMERA_NAMES: tuple[str, str] = ("cam_xz", "cam_yz")
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_PARAMS_FILE = REPO_ROOT / "models" / "catheter" / "params.toml"
+PACKAGE_DATA_DIR = Path(__file__).resolve().parent / "data"
+"""The package data: default parameters, tendon materials, the Flexinol curves."""
+DEFAULT_PARAMS_FILE = PACKAGE_DATA_DIR / "params.toml"
+"""The default parameters (package data, so an installed twin finds them from any folder)."""
 
 
 def tendon_index(name: str) -> int:

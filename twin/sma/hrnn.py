@@ -421,7 +421,7 @@ class ThreePhaseHRNN:
     def f_a(self, value: Any) -> None:
         self._views[2][...] = value
 
-    def _phases(self) -> np.ndarray:
+    def phase_view(self) -> np.ndarray:
         """(f_A, f_M+) stacked, shape (2, *neuron shape): a view of the state (hot loop)."""
         return self._views[3]
 
@@ -538,9 +538,9 @@ class ThreePhaseHRNN:
             s: np.ndarray = self.sigma_neuron_pa
         else:
             s = self._batch_values("stress_pa", stress_pa)[..., None]
-        self._advance(s, t)
+        self.advance_unchecked(s, t)
 
-    def _advance(self, s: np.ndarray, t: np.ndarray) -> None:
+    def advance_unchecked(self, s: np.ndarray, t: np.ndarray) -> None:
         """The arithmetic of :meth:`update` without its checks (the Twin's hot loop).
 
         Args:
@@ -603,10 +603,10 @@ class ThreePhaseHRNN:
         C = sum w^2 / Eeff_i (+ w_M+^2/E_M + w_A^2/E_A of the fixed neurons) [1/Pa] and
         X = eps_T (sum w^2 x_M+,i + w_M+^2), from (3.19) and (3.23).
         """
-        c, x = self._linearise()
+        c, x = self.linearisation_unchecked()
         return np.asarray(c), np.asarray(x)
 
-    def _linearise(self) -> tuple[np.ndarray, np.ndarray]:
+    def linearisation_unchecked(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`linearisation` for the hot loop (numpy scalars, not 0-d arrays, for 1-d nets)."""
         state, f_m, f_a, _, head = self._views[:5]
         x_a = state[2]

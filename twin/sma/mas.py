@@ -42,7 +42,7 @@ from scipy.integrate import solve_ivp
 
 from twin.errors import InvalidInput, PhysicsError
 from twin.params import SmaParams
-from twin.thermal import SleeveThermal, tendon_resistance_ohm
+from twin.thermal.sleeve import SleeveThermal, tendon_resistance_ohm
 
 __all__ = [
     "BOLTZMANN_J_K",
@@ -480,7 +480,7 @@ def simulate_heated_wire(
 ) -> MasRun:
     """One Joule-heated wire under a stress history: MAS coupled two-way to the thermal model.
 
-    The thermal model (:class:`twin.thermal.SleeveThermal`, sleeve or bare wire, tendon 0 of its
+    The thermal model (:class:`twin.thermal.sleeve.SleeveThermal`, sleeve or bare wire, tendon 0 of its
     state as the start) is driven by ``i^2 R(x)`` (2.16) plus the latent heat
     ``H V_w (dx+/dt + dx-/dt)`` (2.15, sign corrected), and its wire temperature drives the phase
     kinetics (2.10/2.11): the thesis' complete single-tendon model of section 2.7. This is the

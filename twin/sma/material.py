@@ -1,9 +1,9 @@
 """Tendon materials: named HRNN files, and the calibration of the measured wire to the thesis wire.
 
-Two files live in ``models/materials/`` (README there; packaged copies in ``twin/data/materials``):
+Two files live in ``twin/data/materials/`` (package data; provenance in ``models/materials/README.md``):
 
 * ``flexinol.npz``: the raw fit of a three-phase, stress-based HRNN to the three measured Flexinol
-  isobaric curves (``models/materials/data``).
+  isobaric curves (``twin/data/flexinol``).
 * ``flexinol_thesis.npz`` (the default): the same network mapped by :func:`calibrate` so that its
   reverse transformation follows the thesis' sigma_M(85 C) = 190 MPa, sigma_M(95 C) = 225 MPa
   (section 2.5). The measured wire transforms 10-20 K higher and its thresholds move about twice
@@ -65,13 +65,12 @@ _KELVIN = 273.15
 
 def material_dirs() -> list[Path]:
     """Folders searched for ``<name>.npz``, in order: ``$CATHETER_TWIN_MATERIALS`` (if set), the
-    source tree's ``models/materials``, the packaged ``twin/data/materials``."""
+    the packaged ``twin/data/materials``."""
     here = Path(__file__).resolve()
     dirs = []
     env = os.environ.get(MATERIALS_ENV)
     if env:
         dirs.append(Path(env))
-    dirs.append(here.parents[2] / "models" / "materials")
     dirs.append(here.parents[1] / "data" / "materials")
     return dirs
 
@@ -478,7 +477,7 @@ def build_default_materials(
 ) -> dict[str, Any]:
     """Fit ``flexinol.npz`` to the measured curves, derive ``flexinol_thesis.npz``, plot both.
 
-    Reproduce with ``python -m twin.sma.material`` (writes ``models/materials``).
+    Reproduce with ``python -m twin.sma.material`` (writes ``twin/data/materials``).
     """
     import hashlib
     import time
@@ -487,9 +486,9 @@ def build_default_materials(
     from twin.sma.fit import fit_three_phase
     from twin.sma.hrnn import save_hrnn
 
-    root = Path(__file__).resolve().parents[2] / "models" / "materials"
+    root = Path(__file__).resolve().parents[1] / "data" / "materials"
     out = Path(out_dir) if out_dir is not None else root
-    data = Path(data_dir) if data_dir is not None else root / "data"
+    data = Path(data_dir) if data_dir is not None else root.parent / "flexinol"
     files = sorted(data.glob("isobaric_*MPa.txt"), key=lambda p: int(p.stem.split("_")[1][:-3]))
     if not files:
         raise UnknownName(f"no isobaric_*MPa.txt files in {data}")
@@ -499,7 +498,7 @@ def build_default_materials(
     fit_s = time.perf_counter() - t0
     provenance = {
         "data": "Flexinol isobaric curves, maestrolab/calibrating data/NiTi_flexinol "
-        "(models/materials/data/README.md)",
+        "(twin/data/flexinol/README.md)",
         "data_files": {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in files},
         "date": time.strftime("%Y-%m-%d"),
         "code": "twin.sma.material.build_default_materials",

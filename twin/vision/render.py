@@ -1,43 +1,36 @@
 """Off-screen rendering of the rig cameras, optional webcam realism, and video recording.
 
 The twin "sees" the catheter as the lab webcams do: :class:`StereoRenderer` renders ``cam_xz`` and
-``cam_yz`` off-screen (EGL on a headless machine; ``MUJOCO_GL`` defaults to ``egl`` here) and
+``cam_yz`` off-screen (its own EGL context on a headless machine, :mod:`twin.vision.gl`) and
 returns BGR ``uint8`` images, the layout ``cv2.VideoCapture`` gives, so the tracker cannot tell the
 two apart. :class:`WebcamRealism` adds what a real webcam does to a frame (gain/exposure, black
-level, blur, sensor noise) with a seeded ``numpy.random.Generator``. :class:`VideoRecorder` writes
-both views side by side into one MP4 (``mp4v``) and, on request, each view as PNG frames.
+level, blur, sensor noise) with a seeded ``numpy.random.Generator``. Videos of the frames are the
+records' job (:mod:`twin.records.video`).
 
-``mujoco.Renderer.render`` already returns row 0 at the top (it flips the GL buffer), so no flip is
-needed (vision-hil.md 1.1).
+GL reads rows bottom-up; :meth:`StereoRenderer.render_clean` flips them so row 0 is the top, as a
+webcam delivers it (vision-hil.md 1.1).
 """
 
 from __future__ import annotations
 
-import os
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import cv2
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
 
-import math  # noqa: E402
-import sys  # noqa: E402
-from collections.abc import Mapping, Sequence  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
-from types import TracebackType  # noqa: E402
-from typing import Any  # noqa: E402
-
-import cv2  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-
-from twin.errors import InvalidInput, InvalidParameter, UnknownName  # noqa: E402
-from twin.params import CAMERA_NAMES  # noqa: E402
+from twin.errors import InvalidInput, InvalidParameter, UnknownName
+from twin.params import CAMERA_NAMES
+from twin.vision.gl import make_offscreen_context
 
 __all__ = [
     "WebcamRealism",
     "StereoRenderer",
-    "VideoRecorder",
-    "side_by_side",
     "gl_renderer_string",
     "set_bend",
 ]
@@ -116,25 +109,6 @@ def gl_renderer_string() -> str:
     return raw.decode() if isinstance(raw, bytes) else str(raw)
 
 
-def _use_egl_if_unchosen() -> None:
-    """Switch MuJoCo's off-screen context to EGL when nobody chose a backend.
-
-    MuJoCo picks its GL backend when it is first imported; if that happened before
-    ``MUJOCO_GL`` was set (another module imported mujoco first) it picked GLFW, which needs a
-    display. An explicit ``MUJOCO_GL`` from the user is always respected.
-    """
-    try:
-        from mujoco.rendering.classic import gl_context
-    except ImportError:  # pragma: no cover - other MuJoCo layouts keep their choice
-        return
-    if getattr(gl_context, "_MUJOCO_GL", None) != "" or os.environ.get("MUJOCO_GL") != "egl":
-        return
-    if sys.platform.startswith("linux"):
-        from mujoco.egl import GLContext
-
-        gl_context.GLContext = GLContext  # type: ignore[misc,assignment]
-
-
 class StereoRenderer:
     """Renders the rig cameras of a MuJoCo model off-screen.
 
@@ -147,6 +121,11 @@ class StereoRenderer:
         seed: seed of the noise generator (same seed, same frames).
         camera_rate_hz: frame rate used by :meth:`render_if_due`; None renders every call.
         offsamples: MSAA samples of the off-screen buffer (None keeps the model's, 4 by default).
+        gl_backend: "egl", "osmesa", "glfw" or "cgl"; None: ``MUJOCO_GL`` if set, else EGL on
+            Linux (:func:`twin.vision.gl.default_gl_backend`).
+
+    The renderer owns its GL context and MuJoCo render context (the arithmetic of
+    ``mujoco.Renderer``: a 10000-geom scene, 150 % fonts, the off-screen buffer, fixed cameras).
     """
 
     def __init__(
@@ -159,6 +138,7 @@ class StereoRenderer:
         seed: int = 0,
         camera_rate_hz: float | None = None,
         offsamples: int | None = None,
+        gl_backend: str | None = None,
     ) -> None:
         self.model = model
         self.cameras = tuple(cameras)
@@ -185,23 +165,42 @@ class StereoRenderer:
         self.period_s = None if camera_rate_hz is None else 1.0 / camera_rate_hz
         self._next_t = -np.inf
         self.option = mujoco.MjvOption()  # default groups: catheter and rig only, no sites
-        _use_egl_if_unchosen()
-        self._renderer: mujoco.Renderer | None = mujoco.Renderer(model, self.height, self.width)
+        self._gl: Any = make_offscreen_context(self.width, self.height, gl_backend)
+        self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
+        self._context: Any = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._cameras: dict[str, mujoco.MjvCamera] = {}
+        for name in self.cameras:
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+            self._cameras[name] = cam
         self.frames_rendered = 0
 
-    @property
-    def renderer(self) -> mujoco.Renderer:
-        if self._renderer is None:
+    def _render_rgb(self, data: mujoco.MjData, camera: str) -> Image:
+        if self._context is None:
             raise InvalidInput("StereoRenderer is closed")
-        return self._renderer
+        self._gl.make_current()
+        mujoco.mjv_updateScene(
+            self.model,
+            data,
+            self.option,
+            None,
+            self._cameras[camera],
+            mujoco.mjtCatBit.mjCAT_ALL.value,
+            self._scene,
+        )
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, self._rect, self._context)
+        return np.flipud(rgb)  # GL rows start at the bottom
 
     def render_clean(self, data: mujoco.MjData) -> dict[str, Image]:
         """Both views without webcam effects (BGR uint8, H x W x 3)."""
         out: dict[str, Image] = {}
-        r = self.renderer
         for name in self.cameras:
-            r.update_scene(data, camera=name, scene_option=self.option)
-            rgb = r.render()
+            rgb = self._render_rgb(data, name)
             out[name] = np.ascontiguousarray(rgb[:, :, ::-1])
         self.frames_rendered += 1
         return out
@@ -231,16 +230,19 @@ class StereoRenderer:
 
     def gl_renderer(self) -> str:
         """The GL renderer string of this renderer's context (e.g. Mesa llvmpipe)."""
-        r = self.renderer
-        gl_context = getattr(r, "_gl_context", None)
-        if gl_context is not None:
-            gl_context.make_current()
+        if self._gl is not None:
+            self._gl.make_current()
         return gl_renderer_string()
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        """Free the render context and the GL context (idempotent)."""
+        if getattr(self, "_context", None) is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+        if getattr(self, "_gl", None) is not None:
+            self._gl.free()
+            self._gl = None
 
     def __enter__(self) -> StereoRenderer:
         return self
@@ -258,81 +260,3 @@ class StereoRenderer:
             self.close()
         except Exception:
             pass
-
-
-def side_by_side(frames: Mapping[str, Image], order: Sequence[str] = CAMERA_NAMES) -> Image:
-    """The views next to each other (``cam_xz`` left, ``cam_yz`` right), as one BGR image."""
-    views = []
-    for name in order:
-        if name not in frames:
-            raise UnknownName(f"frame set lacks camera {name!r}; has {', '.join(frames)}")
-        img = frames[name]
-        views.append(img if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
-    heights = {v.shape[0] for v in views}
-    if len(heights) != 1:
-        raise InvalidInput(f"views differ in height: {sorted(heights)}")
-    return np.ascontiguousarray(np.hstack(views))
-
-
-class VideoRecorder:
-    """Both views side by side into one MP4 (``mp4v``), and optionally PNG frames per view.
-
-    Usage::
-
-        with VideoRecorder("run/video.mp4", fps=25, png_dir="run/frames") as rec:
-            rec.write(renderer.render(data))
-    """
-
-    def __init__(
-        self,
-        path: str | Path | None,
-        fps: float,
-        png_dir: str | Path | None = None,
-        order: Sequence[str] = CAMERA_NAMES,
-    ) -> None:
-        if not (0 < fps <= 1000):
-            raise InvalidParameter(f"VideoRecorder fps = {fps!r}; allowed (0, 1000]")
-        if path is None and png_dir is None:
-            raise InvalidParameter("VideoRecorder needs a video path, a PNG folder, or both")
-        self.path = None if path is None else Path(path)
-        self.fps = float(fps)
-        self.png_dir = None if png_dir is None else Path(png_dir)
-        self.order = tuple(order)
-        self._writer: cv2.VideoWriter | None = None
-        self._size: tuple[int, int] | None = None
-        self.frames_written = 0
-        if self.png_dir is not None:
-            self.png_dir.mkdir(parents=True, exist_ok=True)
-
-    def write(self, frames: Mapping[str, Image]) -> None:
-        """Append one stereo frame."""
-        combined = side_by_side(frames, self.order)
-        h, w = combined.shape[:2]
-        if self.path is not None:
-            if self._writer is None:
-                self.path.parent.mkdir(parents=True, exist_ok=True)
-                fourcc = cv2.VideoWriter.fourcc(*"mp4v")
-                self._writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, (w, h))
-                if not self._writer.isOpened():
-                    raise InvalidInput(f"cannot open video writer for {self.path} (mp4v)")
-                self._size = (w, h)
-            if self._size != (w, h):
-                raise InvalidInput(f"frame size {w}x{h} differs from the video's {self._size}")
-            self._writer.write(combined)
-        if self.png_dir is not None:
-            for name in self.order:
-                cv2.imwrite(
-                    str(self.png_dir / f"{name}_{self.frames_written:06d}.png"), frames[name]
-                )
-        self.frames_written += 1
-
-    def close(self) -> None:
-        if self._writer is not None:
-            self._writer.release()
-            self._writer = None
-
-    def __enter__(self) -> VideoRecorder:
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()

@@ -1,0 +1,60 @@
+"""The ``catheter-twin`` command line: one sub-command module per area under ``twin/commands``.
+
+Errors the package raises on purpose (:class:`twin.errors.TwinError`) print one line and exit 2;
+anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from twin.errors import TwinError
+
+__all__ = ["main", "build_parser"]
+
+# Each module defines ``register(subparsers)``, which adds its sub-command(s) with a ``func``.
+COMMAND_MODULES = (
+    "twin.app.commands.model",
+    "twin.app.commands.run",
+    "twin.app.commands.hrnn",
+    "twin.app.commands.vision",
+    "twin.app.commands.tune",
+    "twin.app.commands.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="catheter-twin",
+        description="MuJoCo digital twin of an SMA-actuated robotic catheter.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # an area not built yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except TwinError as exc:
+        print(f"catheter-twin: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("catheter-twin: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

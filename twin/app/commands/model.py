@@ -1,0 +1,86 @@
+"""``catheter-twin model build|check``: regenerate and inspect the MJCF files."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import warnings
+from pathlib import Path
+
+import mujoco
+
+from twin.errors import PhysicsError
+from twin.model.builder import MODEL_DIR, compile_scene, write_model_files
+from twin.model.physics import step
+from twin.params import load_params
+
+__all__ = ["register", "structural_counts"]
+
+
+def structural_counts(model: mujoco.MjModel) -> dict[str, int]:
+    """The counts a golden test pins (menagerie habit)."""
+    return {
+        "nbody": model.nbody,
+        "njnt": model.njnt,
+        "nq": model.nq,
+        "ntendon": model.ntendon,
+        "nu": model.nu,
+        "nsite": model.nsite,
+        "ncam": model.ncam,
+        "ngeom": model.ngeom,
+        "nlight": model.nlight,
+    }
+
+
+def _build(args: argparse.Namespace) -> int:
+    params = load_params(args.params)
+    out = Path(args.out)
+    paths = write_model_files(params, out)
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    scene = Path(args.scene) if args.scene else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = compile_scene(load_params()) if scene is None else compile_scene(path=scene)
+    data = mujoco.MjData(model)
+    problems = [str(w.message) for w in caught]
+    try:
+        step(model, data, int(round(args.seconds / model.opt.timestep)))
+    except PhysicsError as exc:
+        problems.append(str(exc))
+    report = {
+        "scene": str(scene) if scene else "default parameters",
+        **structural_counts(model),
+        "warnings": problems,
+    }
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print(" ".join(f"{k}={v}" for k, v in report.items() if k not in ("warnings",)))
+        print("warnings: " + ("; ".join(problems) if problems else "none"))
+    return 1 if problems else 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("model", help="build or check the MJCF catheter and scene")
+    msub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
+    b = msub.add_parser(
+        "build", help="write catheter.xml and scene.xml (default: ./models/catheter)"
+    )
+    b.add_argument("--params", default=None, help="parameter TOML (default: the model's)")
+    b.add_argument("--out", default=str(MODEL_DIR), help="output folder")
+    b.set_defaults(func=_build)
+    c = msub.add_parser("check", help="load a scene, step it, print counts and warnings")
+    c.add_argument(
+        "scene",
+        nargs="?",
+        default=None,
+        help="scene XML (default: built from the default parameters)",
+    )
+    c.add_argument("--seconds", type=float, default=1.0, help="simulated time to step")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=_check)

@@ -1,0 +1,224 @@
+"""Composition: a scenario, a controller name and a sensor name become one run on a backend.
+
+The only module family where the simulator side meets ``controllers``: here a controller name
+becomes an object (``controllers.registry``), a sensor name a configured backend (the twin renders
+for ``camera`` and hands out its true tip for ``truth``), and :func:`twin.run.experiment.
+run_experiment` runs the one loop. The same function runs a replay (:func:`replay_run`).
+
+Example:
+    >>> from twin.run.scenarios import make_scenario
+    >>> summary = run_on_twin(make_scenario("step", theta_deg=40.0), load_params(), Path("out"),
+    ...                       controller="pi", sensor="truth")
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.errors import InvalidInput
+from twin.io.replay import ReplayBackend, load_recorded_log
+from twin.io.twin_backend import TwinBackend
+from twin.params import TwinParams
+from twin.run.experiment import run_experiment
+from twin.run.scenarios import Scenario
+from twin.run.sensors import make_sensor, sensor_entry
+from twin.sma.hrnn import ThreePhaseNeurons
+from twin.thermal.thermocouple import ThermocoupleSpec
+
+__all__ = [
+    "DEFAULT_CAMERA_RATE_HZ",
+    "build_controller",
+    "twin_backend",
+    "run_on_twin",
+    "replay_run",
+]
+
+DEFAULT_CAMERA_RATE_HZ = 5.0
+"""The thesis' vision rate; docs/decisions.md has the cost measurement behind the default."""
+
+
+def build_controller(controller: Any) -> Any:
+    """A controller object from a registry name, or the object itself."""
+    if isinstance(controller, str):
+        from controllers.registry import make_controller
+
+        return make_controller(controller)
+    return controller
+
+
+def twin_backend(
+    params: TwinParams,
+    sensor: str | None,
+    *,
+    seed: int = 0,
+    camera_rate_hz: float = DEFAULT_CAMERA_RATE_HZ,
+    realism: bool = False,
+    thermocouples: ThermocoupleSpec | None = None,
+    neurons: ThreePhaseNeurons | None = None,
+) -> TwinBackend:
+    """The in-process twin configured for ``sensor`` (None: no tip sensing, an open-loop run)."""
+    deliver = "none" if sensor is None else sensor_entry(sensor).needs
+    webcam = None
+    if realism:
+        from twin.vision.render import WebcamRealism
+
+        webcam = WebcamRealism.typical()
+    return TwinBackend(
+        params,
+        deliver=deliver,
+        neurons=neurons,
+        seed=seed,
+        camera_rate_hz=camera_rate_hz,
+        realism=webcam,
+        thermocouples=thermocouples,
+    )
+
+
+def run_on_twin(
+    scenario: Scenario,
+    params: TwinParams,
+    out_dir: Path,
+    controller: Any | None = None,
+    *,
+    sensor: str | None = "camera",
+    camera_rate_hz: float = DEFAULT_CAMERA_RATE_HZ,
+    realism: bool = False,
+    video: bool = True,
+    save_frames: bool = False,
+    seed: int = 0,
+    progress: bool | None = None,
+    neurons: ThreePhaseNeurons | None = None,
+    thermocouples: ThermocoupleSpec | None = None,
+    guard: Any | None = None,
+) -> dict[str, Any]:
+    """Run ``scenario`` on the twin and write its run folder; returns the summary.
+
+    Args:
+        scenario: The experiment (:func:`twin.run.scenarios.make_scenario`).
+        params: The parameters.
+        out_dir: The run folder (new or empty).
+        controller: A controller object or registry name (closed loop only).
+        sensor: ``camera`` or ``truth`` (closed loop); open-loop scenarios use none.
+        camera_rate_hz: Frames per second of both cameras.
+        realism: Webcam noise, blur and gain.
+        video: Write ``cameras.mp4`` (camera sensor).
+        save_frames: Write each frame's views as PNGs into ``frames/`` (camera sensor).
+        seed: Tendon scatter, webcam noise and thermocouple noise.
+        progress: Progress bar (default: when stderr is a terminal).
+        neurons: The tendon material (default: the calibrated Flexinol material).
+        thermocouples: Simulated thermocouples: the guard then sees their readings.
+        guard: A :class:`twin.io.safety.SafetyGuard` (default: from ``params``).
+    """
+    if not scenario.closed_loop:
+        if controller is not None:
+            raise InvalidInput(f"{scenario.name} is an open-loop scenario: it takes no controller")
+        sensor = None
+    ctrl = build_controller(controller) if scenario.closed_loop else None
+    if scenario.closed_loop and ctrl is None:
+        raise InvalidInput(f"{scenario.name} is a closed-loop scenario: name a controller")
+    if sensor is not None and not (np.isfinite(camera_rate_hz) and 0 < camera_rate_hz <= 60):
+        raise InvalidInput(f"--camera-rate {camera_rate_hz!r} Hz: allowed (0, 60]")
+    backend = twin_backend(
+        params,
+        sensor,
+        seed=seed,
+        camera_rate_hz=camera_rate_hz,
+        realism=realism,
+        thermocouples=thermocouples,
+        neurons=neurons,
+    )
+    frames = backend.deliver == "frames"
+    tip_sensor = (
+        None if sensor is None else make_sensor(sensor, backend.calibration() if frames else None)
+    )
+    extra: dict[str, Any] = {}
+    if scenario.closed_loop:
+        extra = {"sensor": sensor, "camera_rate_hz": camera_rate_hz if frames else None}
+    extra["backend"] = "twin"
+    extra["thermocouples"] = thermocouples is not None
+    return run_experiment(
+        scenario,
+        backend,
+        params,
+        out_dir,
+        controller=ctrl,
+        sensor=tip_sensor,
+        seed=seed,
+        control_period_s=backend.control_period_s,
+        video_fps=camera_rate_hz if (video and frames) else None,
+        save_frames=save_frames and frames,
+        guard=guard,
+        progress=progress,
+        summary_extra=extra,
+    )
+
+
+def replay_run(
+    log_path: Path,
+    out_dir: Path,
+    *,
+    controller: Any | None = None,
+    sensor: str = "truth",
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Play a recorded closed-loop run back through the loop with ``controller``.
+
+    Args:
+        log_path: The recorded ``log.h5``.
+        out_dir: The new run folder.
+        controller: A controller object or registry name; default: the recorded one.
+        sensor: ``truth`` feeds the recorded measurements exactly; ``camera`` runs the tracker
+            again on the run's saved frames (``--save-frames``).
+        progress: Progress bar.
+
+    Returns:
+        The new run's summary, with ``replay_of``, ``duty_max_abs_difference`` (against the
+        recorded duties, row by row) and ``duty_identical``.
+    """
+    recorded = load_recorded_log(log_path)
+    params = recorded.params
+    name = controller if controller is not None else str(recorded.attrs.get("controller", ""))
+    if not name:
+        raise InvalidInput(f"{log_path}: no recorded controller; name one with --controller")
+    ctrl = build_controller(name)
+    backend = ReplayBackend(recorded, deliver=sensor_entry(sensor).needs)
+    calibration = None
+    if backend.deliver == "frames":
+        from twin.model.builder import compile_scene
+        from twin.vision.calibration import calibration_from_model
+
+        calibration = calibration_from_model(compile_scene(params))
+    t = recorded.data["t_s"]
+    scenario = Scenario(
+        name="replay",
+        duration_s=float(t[-1] - t[0]),
+        reference_at=backend.recorded_reference_at(),
+        description=f"replay of {log_path} ({recorded.attrs.get('scenario', '?')})",
+    )
+    summary = run_experiment(
+        scenario,
+        backend,
+        params,
+        out_dir,
+        controller=ctrl,
+        sensor=make_sensor(sensor, calibration),
+        seed=int(recorded.attrs.get("seed", 0)),
+        control_period_s=backend.control_period_s,
+        progress=progress,
+        summary_extra={"sensor": sensor, "backend": "replay", "replay_of": str(log_path)},
+    )
+    written = np.asarray(backend.written)
+    reference = recorded.data["duty"][: len(written)]
+    diff = float(np.max(np.abs(written - reference))) if len(written) else 0.0
+    summary.update(
+        duty_max_abs_difference=diff,
+        duty_identical=bool(len(written) and np.array_equal(written, reference)),
+        replayed_periods=len(written),
+    )
+    from twin.records.log import write_summary
+
+    write_summary(out_dir, summary)
+    return summary

@@ -1,0 +1,206 @@
+"""The run folder: ``log.h5`` (written incrementally), ``summary.json`` and the plots.
+
+HDF5 layout (architecture.md): root datasets with one row per control period, named with their
+units; the model XML and the resolved parameters are root attributes, so any run can be replayed.
+Rows are buffered and flushed every ``flush_rows`` rows, so an interrupted run (Ctrl-C, an
+exception, SIGTERM) leaves a readable log of everything simulated up to the last flush and the
+rows still in the buffer, and a ``summary.json`` with ``"complete": false``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from twin.errors import InvalidInput
+
+__all__ = ["LOG_COLUMNS", "RunRecorder", "check_writable", "read_log", "write_summary"]
+
+LOG_COLUMNS: dict[str, tuple[int, ...]] = {
+    "t_s": (),
+    "duty": (4,),
+    "current_a": (4,),
+    "temperature_c": (4,),
+    "temperature_estimate_c": (4,),
+    "temperature_measured_c": (4,),
+    "stress_pa": (4,),
+    "strain": (4,),
+    "tendon_length_m": (4,),
+    "fraction_detwinned": (4,),
+    "fraction_austenite": (4,),
+    "tip_true_m": (3,),
+    "tip_measured_m": (3,),
+    "theta_deg": (),
+    "phi_deg": (),
+    "theta_measured_deg": (),
+    "phi_measured_deg": (),
+    "theta_measured_rad": (),
+    "phi_measured_rad": (),
+    "measurement_t_s": (),
+    "theta_ref_deg": (),
+    "phi_ref_deg": (),
+    "theta_ref_rad": (),
+    "phi_ref_rad": (),
+    "measurement_valid": (),
+    "safety_flags": (),
+    "backend_flags": (),
+    "frame_index": (),
+}
+"""Every dataset of ``log.h5`` and its per-row shape.
+
+Per row ``k`` (the sample time ``t_s``): the true state of the twin (``current_a``,
+``temperature_c``, ``stress_pa``, ``strain``, ``tendon_length_m``, ``fraction_*``, ``tip_true_m``,
+``theta_deg``, ``phi_deg``; NaN on hardware), what the loop saw (the measurement ``*_measured_*``,
+``measurement_t_s``, ``measurement_valid``; ``temperature_estimate_c`` of the thermal observer and
+``temperature_measured_c`` when the backend reports temperatures) and what it decided (``duty``,
+written and held until the next row; the reference ``*_ref_*``; ``safety_flags``). The radian columns
+repeat the degree ones exactly, so a replay feeds a controller the very numbers it saw;
+``frame_index`` numbers the camera frames (PNG names of ``--save-frames``), -1 between frames.
+"""
+
+_INT_COLUMNS = {
+    "measurement_valid": np.int8,
+    "safety_flags": np.int32,
+    "backend_flags": np.int32,
+    "frame_index": np.int32,
+}
+_INT_DEFAULTS = {"frame_index": -1}
+
+
+def check_writable(out_dir: Path) -> None:
+    """Fail before anything runs if ``out_dir`` cannot hold a run (exists and is not empty, or
+    cannot be created or written)."""
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        raise InvalidInput(f"output folder {out_dir} exists and is not empty; choose another")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InvalidInput(f"cannot write to output folder {out_dir}: {exc.strerror}") from exc
+
+
+class RunRecorder:
+    """Writes one run: ``with RunRecorder(...) as rec: rec.append(row) ...; rec.finish(summary)``.
+
+    Leaving the block without :meth:`finish` (an exception, Ctrl-C) flushes the rows, closes the log
+    and writes ``summary.json`` with ``complete: false`` and the error.
+    """
+
+    def __init__(
+        self,
+        out_dir: Path,
+        attributes: Mapping[str, str],
+        *,
+        flush_rows: int = 50,
+        chunk_rows: int = 500,
+    ) -> None:
+        self.out_dir = Path(out_dir)
+        self.path = self.out_dir / "log.h5"
+        self._file = h5py.File(self.path, "w")
+        for key, value in attributes.items():
+            self._file.attrs[key] = value
+        self._datasets = {}
+        for name, shape in LOG_COLUMNS.items():
+            self._datasets[name] = self._file.create_dataset(
+                name,
+                shape=(0, *shape),
+                maxshape=(None, *shape),
+                chunks=(chunk_rows, *shape),
+                dtype=_INT_COLUMNS.get(name, np.float64),
+            )
+        self._buffer: dict[str, list[Any]] = {name: [] for name in LOG_COLUMNS}
+        self._flush_rows = flush_rows
+        self.rows = 0
+        self.finished = False
+        self.summary: dict[str, Any] = {}
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Add one control period; missing columns are NaN (0 for the integer columns, -1 for
+        ``frame_index``)."""
+        for name, shape in LOG_COLUMNS.items():
+            value = row.get(name)
+            if value is None:
+                if name in _INT_COLUMNS:
+                    value = np.full(shape, _INT_DEFAULTS.get(name, 0))
+                else:
+                    value = np.full(shape, np.nan)
+            self._buffer[name].append(value)
+        if len(self._buffer["t_s"]) >= self._flush_rows:
+            self.flush()
+
+    def flush(self) -> None:
+        n = len(self._buffer["t_s"])
+        if n == 0:
+            return
+        for name, values in self._buffer.items():
+            ds = self._datasets[name]
+            ds.resize(self.rows + n, axis=0)
+            ds[self.rows : self.rows + n] = np.asarray(values)
+            values.clear()
+        self.rows += n
+        self._file.flush()
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Everything logged so far (flushes first)."""
+        self.flush()
+        return {name: ds[()] for name, ds in self._datasets.items()}
+
+    def finish(self, summary: Mapping[str, Any]) -> None:
+        """Close the log and write ``summary.json`` with ``complete: true``."""
+        self.summary = {**summary, "complete": True, "rows": self.rows + len(self._buffer["t_s"])}
+        self._close()
+        self.finished = True
+
+    def _close(self) -> None:
+        if self._file.id.valid:
+            self.flush()
+            self._file.close()
+        write_summary(self.out_dir, self.summary or {"complete": False})
+
+    def abort(self, summary: Mapping[str, Any], error: str) -> None:
+        self.summary = {**summary, "complete": False, "error": error}
+        self._close()
+
+    def __enter__(self) -> RunRecorder:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if not self.finished:
+            reason = "interrupted" if exc_type is KeyboardInterrupt else repr(exc)
+            self.abort(self.summary, reason)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> Path:
+    """Write ``summary.json`` atomically (temporary file, then rename)."""
+    path = Path(out_dir) / "summary.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(_jsonable(summary), indent=2), encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def read_log(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The datasets and attributes of a ``log.h5``."""
+    with h5py.File(path, "r") as f:
+        return {k: f[k][()] for k in f.keys()}, dict(f.attrs)

@@ -1,0 +1,26 @@
+"""Running experiments: THE control loop over the IO seam, scenarios, tip sensors, run folders.
+
+:func:`~twin.run.loop.run_loop` is the one loop every run goes through (twin, replay, rig);
+:func:`~twin.run.experiment.run_experiment` wraps it into a run folder; the scenario and sensor
+registries (:mod:`twin.run.scenarios`, :mod:`twin.run.sensors`) name what can be run and measured.
+"""
+
+from twin.run.experiment import run_experiment
+from twin.run.loop import ClosedLoopDrive, LoopResult, OpenLoopDrive, run_loop
+from twin.run.scenarios import SCENARIOS, Scenario, make_scenario, register_scenario
+from twin.run.sensors import SENSORS, make_sensor, register_sensor
+
+__all__ = [
+    "ClosedLoopDrive",
+    "LoopResult",
+    "OpenLoopDrive",
+    "SCENARIOS",
+    "SENSORS",
+    "Scenario",
+    "make_scenario",
+    "make_sensor",
+    "register_scenario",
+    "register_sensor",
+    "run_experiment",
+    "run_loop",
+]

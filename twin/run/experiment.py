@@ -1,0 +1,218 @@
+"""One experiment as a run folder: the loop on a backend, then the log, the metrics and the plots.
+
+:func:`run_experiment` is what every run goes through, on the twin, on a replayed log and on the
+rig: it writes the header, runs :func:`twin.run.loop.run_loop` with the safety guard and the
+thermal observer, records every row into ``log.h5`` as it goes, and on the way out (the end, an
+error, Ctrl-C, SIGTERM) closes the log and writes ``summary.json`` with the metrics of what ran.
+The backend, the tip sensor and the controller come from the caller (``twin.app`` composes them),
+so this module knows no simulator and no controller.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.errors import InvalidInput
+from twin.io.protocol import IOBackend
+from twin.io.safety import SafetyGuard
+from twin.params import TwinParams
+from twin.records.log import RunRecorder, check_writable
+from twin.records.metrics import pulse_metrics, step_metrics, tendon_energy_j, tracking_metrics
+from twin.records.plots import plot_run, plot_tracking
+from twin.records.video import VideoRecorder
+from twin.run.folder import run_header, sigterm_as_interrupt
+from twin.run.loop import ClosedLoopDrive, Drive, LoopResult, OpenLoopDrive, run_loop
+from twin.run.scenarios import Scenario
+from twin.thermal.observer import ThermalObserver
+
+__all__ = ["run_experiment", "make_drive", "n_periods_for"]
+
+
+def make_drive(scenario: Scenario, params: TwinParams, controller: Any | None) -> Drive:
+    """The drive of ``scenario``: ``controller`` on its reference, or its input table."""
+    if scenario.reference_at is not None:
+        if controller is None:
+            raise InvalidInput(f"{scenario.name} is a closed-loop scenario: it needs a controller")
+        return ClosedLoopDrive(controller, scenario.reference_at)
+    if scenario.input_at is None:  # Scenario's own check makes this unreachable
+        raise InvalidInput(f"scenario {scenario.name!r} has neither a reference nor an input")
+    return OpenLoopDrive(scenario.input_at, scenario.input_kind, params.thermal.max_current_a)
+
+
+def n_periods_for(duration_s: float, control_period_s: float) -> int:
+    """Control periods in ``duration_s`` (rounded)."""
+    return int(round(duration_s / control_period_s))
+
+
+def _totals(result: LoopResult, log: dict[str, np.ndarray]) -> dict[str, Any]:
+    temps = log["temperature_c"]
+    if not np.any(np.isfinite(temps)):  # no true temperatures (hardware): what the loop saw
+        temps = log["temperature_measured_c"]
+        if not np.any(np.isfinite(temps)):
+            temps = log["temperature_estimate_c"]
+    return {
+        "duration_s": result.t_end_s,
+        "wall_time_s": result.wall_s,
+        "real_time_factor": result.t_end_s / result.wall_s if result.wall_s > 0 else float("inf"),
+        "max_temperature_c": np.nanmax(temps, axis=0).tolist() if len(temps) else [],
+    }
+
+
+def _closed_loop_metrics(
+    scenario: Scenario, params: TwinParams, log: dict[str, np.ndarray]
+) -> dict[str, Any]:
+    t = log["t_s"]
+    out: dict[str, Any] = {
+        "energy_j": tendon_energy_j(
+            t,
+            log["current_a"],
+            log["fraction_austenite"],
+            params.tube.length_m,
+            params.tendon.area_m2,
+            params.sma.resistivity_martensite_ohm_m,
+            params.sma.resistivity_austenite_ohm_m,
+        ),
+        "measurement_invalid_fraction": float(1.0 - np.mean(log["measurement_valid"])),
+    }
+    if scenario.step:
+        out.update(
+            step_metrics(
+                t,
+                log["theta_deg"],
+                log["phi_deg"],
+                float(log["theta_ref_deg"][-1]),
+                float(log["phi_ref_deg"][-1]),
+            )
+        )
+    if scenario.tracking_window_s is not None:
+        out.update(
+            tracking_metrics(
+                t,
+                log["theta_deg"],
+                log["phi_deg"],
+                log["theta_ref_deg"],
+                log["phi_ref_deg"],
+                scenario.tracking_window_s,
+            )
+        )
+    return out
+
+
+def run_experiment(
+    scenario: Scenario,
+    backend: IOBackend,
+    params: TwinParams,
+    out_dir: Path,
+    *,
+    controller: Any | None = None,
+    sensor: Any | None = None,
+    seed: int = 0,
+    control_period_s: float | None = None,
+    video_fps: float | None = None,
+    save_frames: bool = False,
+    guard: SafetyGuard | None = None,
+    progress: bool | None = None,
+    summary_extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Run ``scenario`` on ``backend`` and write its run folder ``out_dir``; returns the summary.
+
+    Args:
+        scenario: What drives the catheter (:mod:`twin.run.scenarios`).
+        backend: Any IO backend (twin, replay, rig); opened and closed here.
+        params: The parameters of the run (guard limits, thermal observer, log attributes).
+        out_dir: The run folder; must be new or empty.
+        controller: The controller of a closed-loop scenario (the ``controllers`` protocol).
+        sensor: The tip sensor (:mod:`twin.run.sensors`), None for an open-loop run without one.
+        seed: The seed the backend was built with (for the header).
+        control_period_s: Ts [s] (default ``params.loop.control_period_s``).
+        video_fps: Write the frames the backend delivers into ``cameras.mp4`` at this rate.
+        save_frames: Also write each frame's views as PNGs into ``frames/``.
+        guard: The safety guard (default: from ``params``); unguarded scenarios get none.
+        progress: Progress bar (default: when stderr is a terminal).
+        summary_extra: More header keys (sensor, backend, camera rate, ...).
+    """
+    check_writable(out_dir)
+    ts = control_period_s if control_period_s is not None else params.loop.control_period_s
+    drive = make_drive(scenario, params, controller)
+    if not scenario.guarded:
+        guard = None
+    elif guard is None:
+        guard = SafetyGuard.from_params(params)
+    options = dict(scenario.options)
+    if scenario.closed_loop:
+        options = {"reference_clipped_rows": scenario.clipped_rows, **options}
+    extra: dict[str, Any] = {"controller": drive.name if scenario.closed_loop else None}
+    extra.update(summary_extra or {})
+    attrs, summary = run_header(scenario.name, scenario.description, params, seed, options, **extra)
+    show = sys.stderr.isatty() if progress is None else progress
+    n = n_periods_for(scenario.duration_s, ts)
+    sinks: list[VideoRecorder] = []
+    if video_fps is not None or save_frames:
+        sinks.append(
+            VideoRecorder(
+                out_dir / "cameras.mp4" if video_fps is not None else None,
+                fps=video_fps or 5.0,
+                png_dir=out_dir / "frames" if save_frames else None,
+            )
+        )
+    try:
+        with sigterm_as_interrupt(), RunRecorder(out_dir, attrs) as rec:
+            rec.summary = summary
+
+            def keep_duration(index: int, sample: Any) -> None:
+                summary["duration_s"] = sample.t_s
+
+            result = run_loop(
+                backend,
+                drive,
+                n,
+                sensor=sensor,
+                observer=ThermalObserver(params),
+                guard=guard,
+                recorder=rec,
+                frame_sinks=sinks,
+                progress=show,
+                description=scenario.name,
+                on_period=keep_duration,
+            )
+            log = rec.arrays()
+            summary.update(_totals(result, log))
+            if guard is not None:
+                summary["safety_events"] = guard.summary()
+            else:
+                summary["safety_events"] = "off: constant-current characterisation (thesis 2.7)"
+            title = scenario.name
+            if scenario.closed_loop:
+                summary.update(
+                    _closed_loop_metrics(scenario, params, log),
+                    controller_time_ms_p99=float(np.percentile(result.controller_s, 99) * 1e3)
+                    if result.controller_s
+                    else 0.0,
+                )
+                title = f"{scenario.name} ({drive.name}, {getattr(sensor, 'name', 'no sensor')})"
+            elif scenario.pulse_period_s is not None:
+                summary.update(
+                    pulse_metrics(
+                        log["t_s"],
+                        log["theta_deg"],
+                        log["temperature_c"] + 273.15,
+                        scenario.pulse_period_s,
+                        scenario.pulse_on_fraction,
+                    )
+                )
+            if not scenario.closed_loop:
+                title = f"{scenario.name}: {scenario.description}"
+            plot_run(log, out_dir, title)
+            if scenario.closed_loop:
+                plot_tracking(log, out_dir, title, params.tube.length_m)
+            rec.finish(summary)
+    finally:
+        for sink in sinks:
+            with contextlib.suppress(Exception):
+                sink.close()
+    return rec.summary

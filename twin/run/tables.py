@@ -1,0 +1,97 @@
+"""Time tables from CSV files: duty tables (open loop) and waypoints (closed loop).
+
+Every reader gives one clear :class:`~twin.errors.InvalidInput` naming the file and the line for an
+unreadable file, a wrong header, a wrong column count, non-numeric or non-finite values, or times
+that do not increase.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from twin.errors import InvalidInput
+from twin.params import TENDON_NAMES
+
+__all__ = ["read_time_table", "read_duty_csv", "read_waypoints_csv", "THETA_REACHABLE_DEG"]
+
+THETA_REACHABLE_DEG = 90.0
+"""Largest reference the twin accepts unclipped: the thesis' maximum bend (thesis-facts.md)."""
+
+
+def read_time_table(
+    path: Path,
+    header: list[str],
+    what: str,
+    check_row: Callable[[list[float]], str | None] = lambda values: None,
+) -> np.ndarray:
+    """Rows of numbers under ``header`` with a strictly increasing first column (time [s]).
+
+    Raises :class:`InvalidInput` naming the file and line for an unreadable file, a wrong header, a
+    wrong column count, non-numeric or non-finite values, times that do not increase, or a row that
+    ``check_row`` rejects (it returns the reason, or None).
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except OSError as exc:
+        raise InvalidInput(f"cannot read {what} file {path}: {exc.strerror}") from exc
+    if not rows or [c.strip() for c in rows[0]] != header:
+        raise InvalidInput(f"{path}:1: header must be {', '.join(header)}")
+    data: list[list[float]] = []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise InvalidInput(f"{path}:{lineno}: expected {len(header)} columns, got {len(row)}")
+        try:
+            values = [float(c) for c in row]
+        except ValueError:
+            raise InvalidInput(f"{path}:{lineno}: non-numeric value in {row}") from None
+        if not all(math.isfinite(v) for v in values):
+            raise InvalidInput(f"{path}:{lineno}: NaN or infinite value in {row}")
+        reason = check_row(values)
+        if reason:
+            raise InvalidInput(f"{path}:{lineno}: {reason}")
+        if data and values[0] <= data[-1][0]:
+            raise InvalidInput(f"{path}:{lineno}: time {values[0]} does not increase")
+        data.append(values)
+    if not data:
+        raise InvalidInput(f"{path}: no data rows")
+    return np.asarray(data)
+
+
+def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read ``t_s, xz+, xz-, yz+, yz-`` rows; returns (times (n,), duties (n, 4)).
+
+    Duties outside [0, 1] are rejected (see :func:`read_time_table` for the other checks).
+    """
+
+    def check(values: list[float]) -> str | None:
+        if any(not 0.0 <= v <= 1.0 for v in values[1:]):
+            return f"duties must be in [0, 1], got {values[1:]}"
+        return None
+
+    table = read_time_table(path, ["t_s", *TENDON_NAMES], "input", check)
+    return table[:, 0], table[:, 1:]
+
+
+def read_waypoints_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Rows ``t_s, theta_deg, phi_deg`` -> (t, theta_deg, phi_deg, rows clipped to 90 deg).
+
+    A negative theta is rejected (see :func:`read_time_table` for the other checks); theta above the
+    reachable 90 deg is clipped and counted (the summary reports it).
+    """
+
+    def check(values: list[float]) -> str | None:
+        return f"theta_deg {values[1]} is negative" if values[1] < 0 else None
+
+    arr = read_time_table(path, ["t_s", "theta_deg", "phi_deg"], "waypoints", check)
+    if len(arr) < 2:
+        raise InvalidInput(f"{path}: needs at least two waypoints")
+    clipped = int(np.sum(arr[:, 1] > THETA_REACHABLE_DEG))
+    return arr[:, 0], np.minimum(arr[:, 1], THETA_REACHABLE_DEG), arr[:, 2], clipped
