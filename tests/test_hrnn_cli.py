@@ -61,7 +61,7 @@ def test_fit_writes_a_model_that_eval_reads(tmp_path, capsys):
 
 def test_calibrate_writes_the_thesis_slope(tmp_path, capsys):
     out = tmp_path / "cal.npz"
-    raw = str(Path(__file__).resolve().parents[1] / "models" / "materials" / "flexinol.npz")
+    raw = str(Path(__file__).resolve().parents[1] / "twin" / "data" / "materials" / "flexinol.npz")
     assert main(["hrnn", "calibrate", "--model", raw, "--out", str(out), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["calibration"]["slope_pa_k"] == pytest.approx(3.5e6, rel=1e-3)

@@ -26,8 +26,8 @@ def test_context_manager_configures_activates_and_zeroes_on_exit():
     with io:
         assert io.state == "active"
         io.write([0.5, 0.0, 0.2, 0.0])
-    assert io.state == "configured"
-    assert io.calls == ["configure", "activate", "write", "write", "deactivate"]
+    assert io.state == "created"  # closed: zero written, deactivated, released
+    assert io.calls == ["configure", "activate", "write", "write", "deactivate", "close"]
     np.testing.assert_array_equal(io.writes[-1], np.zeros(4))
     np.testing.assert_array_equal(io.last_duty, np.zeros(4))
 
@@ -38,7 +38,7 @@ def test_outputs_are_zeroed_even_when_the_loop_raises():
         io.write([0.9, 0.0, 0.0, 0.9])
         _ = 1 / 0
     np.testing.assert_array_equal(io.writes[-1], np.zeros(4))
-    assert io.calls[-1] == "deactivate"
+    assert io.calls[-2:] == ["deactivate", "close"]
 
 
 def test_write_refuses_unsafe_duty_instead_of_clipping():
@@ -113,7 +113,7 @@ def test_deactivate_hook_runs_even_if_the_zero_write_fails():
     io = FailingDeactivate()
     with pytest.raises(OSError), io:
         io.write([0.5, 0.0, 0.0, 0.0])
-    assert io.deactivated and io.state == "configured"
+    assert io.deactivated and io.state == "created"
 
 
 def test_guarded_loop_never_sends_unsafe_duty_to_the_backend():

@@ -34,7 +34,9 @@ def test_open_loop_run_writes_log_summary_and_plots(tmp_path):
     log, attrs = read_log(out / "log.h5")
     assert set(LOG_COLUMNS) <= set(log)
     assert log["t_s"].shape[0] == summary["rows"] == 101
-    np.testing.assert_allclose(log["duty"][1:51, 0], 0.5)
+    # row k holds the duty decided at t_k: 0.5 over [0, 1) s, then yz+
+    np.testing.assert_allclose(log["duty"][0:50, 0], 0.5)
+    assert log["duty"][50, 0] == 0.0 and log["duty"][50, 2] == 0.5
     assert "<mujoco" in attrs["model_xml"] and "tube" in json.loads(attrs["params_json"])
     assert json.loads((out / "summary.json").read_text())["complete"] is True
     for png in ("bend_temperature_current.png", "stress_strain.png"):

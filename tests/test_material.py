@@ -50,11 +50,11 @@ def test_default_material_loads_by_name_and_path(thesis):
         load_material("no_such_wire")
 
 
-def test_packaged_copies_equal_the_model_files():
-    for name in ("flexinol.npz", "flexinol_thesis.npz"):
-        a = (ROOT / "models" / "materials" / name).read_bytes()
-        b = (ROOT / "twin" / "data" / "materials" / name).read_bytes()
-        assert a == b, name
+def test_materials_are_package_data_and_load_by_name():
+    for name in ("flexinol", "flexinol_thesis"):
+        path = resolve_material(name)
+        assert path.parent == ROOT / "twin" / "data" / "materials", path
+    assert not list((ROOT / "models" / "materials").glob("*.npz")), "one copy: twin/data/materials"
 
 
 @pytest.mark.parametrize("stress", [50, 100, 200])

@@ -316,7 +316,7 @@ def test_bad_inputs_are_refused():
         AntagonisticPair(nz.stacked(2), nz, GEOM)
 
 
-MATERIAL = ROOT / "models" / "materials" / "flexinol_thesis.npz"
+MATERIAL = ROOT / "twin" / "data" / "materials" / "flexinol_thesis.npz"
 
 
 @pytest.mark.skipif(not MATERIAL.exists(), reason="default material not generated yet")

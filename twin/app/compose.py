@@ -210,13 +210,14 @@ def replay_run(
         progress=progress,
         summary_extra={"sensor": sensor, "backend": "replay", "replay_of": str(log_path)},
     )
+    # one write per period, then the shutdown's zero (which the recorded last row holds too)
     written = np.asarray(backend.written)
     reference = recorded.data["duty"][: len(written)]
     diff = float(np.max(np.abs(written - reference))) if len(written) else 0.0
     summary.update(
         duty_max_abs_difference=diff,
         duty_identical=bool(len(written) and np.array_equal(written, reference)),
-        replayed_periods=len(written),
+        replayed_periods=max(len(written) - 1, 0),
     )
     from twin.records.log import write_summary
 

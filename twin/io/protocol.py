@@ -244,7 +244,7 @@ class RecordingBackend(BaseBackend):
     Attributes:
         writes: every duty sent to the "device", in order, including the zeros of deactivation.
         calls: the life-cycle calls in order ("configure", "activate", "write", "read",
-            "deactivate").
+            "deactivate", "close").
     """
 
     def __init__(
@@ -282,3 +282,6 @@ class RecordingBackend(BaseBackend):
 
     def _deactivate(self) -> None:
         self.calls.append("deactivate")
+
+    def _close(self) -> None:
+        self.calls.append("close")

@@ -135,19 +135,64 @@ def _set_tube_inertia(body: mujoco.MjsBody, length: float, params: TwinParams, m
     body.inertia = [transverse, transverse, m * r2 / 2.0]
 
 
-def _add_visual_capsule(body: mujoco.MjsBody, name: str, length: float, radius: float) -> None:
-    """A massless, contact-free white capsule along the link's z axis from 0 to ``length``."""
-    body.add_geom(
-        name=name,
-        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=[0, 0, 0, 0, 0, length],
-        size=[radius, 0, 0],
-        contype=0,
-        conaffinity=0,
-        group=1,
-        mass=0,
-        material="catheter_white",
-    )
+@dataclass(frozen=True)
+class CatheterClasses:
+    """The default classes of ``catheter.xml`` (menagerie habit): what many elements share.
+
+    Attributes:
+        visual: massless, contact-free white capsules in geom group 1 (the tube and its assembly).
+        bend: the hinge of a link pair, with the beam's stiffness k = EI/l and damping tau k.
+        tendon_site: the two routing sites per link and tendon (group 5, hidden by default).
+        frame_site: the named frames ``base``, ``tip``, ``tip_marker`` (group 4).
+        sma_tendon: the four spatial tendons (group 5).
+        tension: the tendon motors (ctrl = tension [N], pulling).
+    """
+
+    visual: mujoco.MjsDefault
+    bend: mujoco.MjsDefault
+    tendon_site: mujoco.MjsDefault
+    frame_site: mujoco.MjsDefault
+    sma_tendon: mujoco.MjsDefault
+    tension: mujoco.MjsDefault
+
+
+def _add_catheter_classes(
+    spec: mujoco.MjSpec, lay: ChainLayout, params: TwinParams
+) -> CatheterClasses:
+    main = spec.default
+    visual = spec.add_default("visual", main)
+    visual.geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+    visual.geom.contype = 0
+    visual.geom.conaffinity = 0
+    visual.geom.group = 1
+    visual.geom.mass = 0
+    visual.geom.material = "catheter_white"
+    bend = spec.add_default("bend", main)
+    bend.joint.type = mujoco.mjtJoint.mjJNT_HINGE
+    bend.joint.stiffness[0] = lay.joint_stiffness_nm_rad
+    bend.joint.damping[0] = lay.joint_damping_nms_rad
+    tendon_site = spec.add_default("tendon_site", main)
+    tendon_site.site.size = [0.0001, 0, 0]
+    tendon_site.site.group = 5
+    frame_site = spec.add_default("frame_site", main)
+    frame_site.site.size = [0.0005, 0, 0]
+    frame_site.site.group = 4
+    sma_tendon = spec.add_default("sma_tendon", main)
+    sma_tendon.tendon.width = 0.00015
+    sma_tendon.tendon.rgba = [0.8, 0.3, 0.2, 1]
+    sma_tendon.tendon.group = 5
+    tension = spec.add_default("tension", main)
+    tension.actuator.gear[0] = -1.0  # positive ctrl pulls: ctrl = tension [N]
+    tension.actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    tension.actuator.ctrlrange = [0.0, 2.0 * params.tendon.max_tension_n]
+    return CatheterClasses(visual, bend, tendon_site, frame_site, sma_tendon, tension)
+
+
+def _add_visual_capsule(
+    body: mujoco.MjsBody, cls: mujoco.MjsDefault, name: str, length: float, radius: float
+) -> None:
+    """A massless, contact-free white capsule (class ``visual``) along z from 0 to ``length``."""
+    body.add_geom(cls, name=name, fromto=[0, 0, 0, 0, 0, length], size=[radius, 0, 0])
 
 
 def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
@@ -168,6 +213,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
     opt.gravity = list(params.sim.gravity_m_s2)
     opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT  # the tube touches nothing
 
+    classes = _add_catheter_classes(spec, lay, params)
     white = spec.add_material(name="catheter_white", rgba=list(WHITE))
     white.specular = 0.1
     black = spec.add_material(name="marker_black", rgba=list(BLACK))
@@ -178,7 +224,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
     marker_r = params.rig.tip_marker_diameter_m / 2.0
 
     base = spec.worldbody.add_body(name="catheter_base")
-    base.add_site(name="base", pos=[0, 0, 0], size=[0.0005, 0, 0], group=4)
+    base.add_site(classes.frame_site, name="base", pos=[0, 0, 0])
     parent = base
     sites: dict[str, list[str]] = {t: [] for t in TENDON_NAMES}
     n_links = len(lay.link_lengths_m)
@@ -191,50 +237,43 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
             # favour one plane at large combined bends (phi off by 0.13 deg at theta = 42 deg).
             pair = (("xz", [0.0, 1.0, 0.0]), ("yz", [-1.0, 0.0, 0.0]))
             for axis_name, axis in pair if i % 2 else pair[::-1]:
-                j = body.add_joint(
-                    name=f"bend_{axis_name}_{i:02d}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis
-                )
-                j.stiffness[0] = lay.joint_stiffness_nm_rad
-                j.damping[0] = lay.joint_damping_nms_rad
-        _add_visual_capsule(body, f"tube_{i:02d}", length, tube_r)
+                body.add_joint(classes.bend, name=f"bend_{axis_name}_{i:02d}", axis=axis)
+        _add_visual_capsule(body, classes.visual, f"tube_{i:02d}", length, tube_r)
         # The white assembly stops short of the tip so that no part of it can hide the black tip
         # ball from a side view: its cap ends where the ball begins (only the bare tube joins them).
         body_end = length - marker_r - body_r if i == n_links - 1 else length
         if body_end > 1e-5:  # a ball larger than the last link leaves that link bare
-            _add_visual_capsule(body, f"body_{i:02d}", body_end, body_r)
+            _add_visual_capsule(body, classes.visual, f"body_{i:02d}", body_end, body_r)
         first, last = i == 0, i == n_links - 1
         zs = [0.0 if first else lay.site_gap_m, length if last else length - lay.site_gap_m]
         for t in TENDON_NAMES:
             dx, dy = TENDON_DIRECTIONS[t]
             for k, z in enumerate(zs):
                 name = f"{t}_{i:02d}{'ab'[k]}"
-                body.add_site(name=name, pos=[a * dx, a * dy, z], size=[0.0001, 0, 0], group=5)
+                body.add_site(classes.tendon_site, name=name, pos=[a * dx, a * dy, z])
                 sites[t].append(name)
         if last:
-            body.add_site(name="tip", pos=[0, 0, length], size=[0.0005, 0, 0], group=4)
-            body.add_site(name="tip_marker", pos=[0, 0, length], size=[0.0005, 0, 0], group=4)
+            body.add_site(classes.frame_site, name="tip", pos=[0, 0, length])
+            body.add_site(classes.frame_site, name="tip_marker", pos=[0, 0, length])
             body.add_geom(
+                classes.visual,
                 name="tip_marker",
                 type=mujoco.mjtGeom.mjGEOM_SPHERE,
                 pos=[0, 0, length],
                 size=[marker_r, 0, 0],
-                contype=0,
-                conaffinity=0,
-                group=1,
-                mass=0,
                 material="marker_black",
             )
         parent = body
 
     for t in TENDON_NAMES:
-        ten = spec.add_tendon(name=t, width=0.00015, rgba=[0.8, 0.3, 0.2, 1], group=5)
+        ten = spec.add_tendon(classes.sma_tendon, name=t)
         for s in sites[t]:
             ten.wrap_site(s)
-        act = spec.add_actuator(name=t, target=t, trntype=mujoco.mjtTrn.mjTRN_TENDON)
+        act = spec.add_actuator(
+            classes.tension, name=t, target=t, trntype=mujoco.mjtTrn.mjTRN_TENDON
+        )
         act.set_to_motor()
-        act.gear[0] = -1.0  # positive ctrl pulls: ctrl = tension [N]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [0.0, 2.0 * params.tendon.max_tension_n]
+        act.gear[0] = -1.0  # set_to_motor resets the gear: positive ctrl pulls
 
     key = spec.add_key(name="straight")
     key.qpos = [0.0] * (2 * lay.n_segments)
@@ -275,6 +314,11 @@ def _add_rig(spec: mujoco.MjSpec, params: TwinParams) -> None:
     backdrop.specular = 0.0
     clamp = spec.add_material(name="clamp_black", rgba=list(BLACK))
     clamp.specular = 0.0
+    rig_class = spec.add_default(
+        "rig", spec.default
+    )  # backdrops, marks, clamp: seen, never touched
+    rig_class.geom.contype = 0
+    rig_class.geom.conaffinity = 0
     world = spec.worldbody
     d = rig.backdrop_distance_m
     for cam in rig.cameras:
@@ -288,13 +332,12 @@ def _add_rig(spec: mujoco.MjSpec, params: TwinParams) -> None:
         forward = -rot[:, 2]
         centre = np.asarray(cam.target_m) + forward * d
         world.add_geom(
+            rig_class,
             name=f"backdrop_{cam.name}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=list(centre),
             quat=list(quat),
             size=[0.5, 0.5, 0.001],
-            contype=0,
-            conaffinity=0,
             material="backdrop_white",
         )
         # a black identity mark on the backdrop, at a different image corner per camera, so the
@@ -305,13 +348,12 @@ def _add_rig(spec: mujoco.MjSpec, params: TwinParams) -> None:
         half_u = half_v * cam.width_px / cam.height_px
         mark = centre + rot[:, 0] * (a * half_u) + rot[:, 1] * (b * half_v) - forward * 0.0015
         world.add_geom(
+            rig_class,
             name=f"id_mark_{cam.name}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
             pos=list(mark),
             quat=list(quat),
             size=[ID_MARK_SIZE_M / 2.0, ID_MARK_SIZE_M / 2.0, 0.0005],
-            contype=0,
-            conaffinity=0,
             material="clamp_black",
         )
         light = world.add_light(name=f"light_{cam.name}", pos=list(cam.position_m))
@@ -328,12 +370,11 @@ def _add_rig(spec: mujoco.MjSpec, params: TwinParams) -> None:
     top.castshadow = False
     # the black base clamp the tube comes out of (thesis section 2.9: black base)
     world.add_geom(
+        rig_class,
         name="base_clamp",
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
         pos=[0.0, 0.0, -0.005],
         size=[0.004, 0.005, 0],
-        contype=0,
-        conaffinity=0,
         material="clamp_black",
     )
 

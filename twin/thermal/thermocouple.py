@@ -7,7 +7,8 @@ steps of the converter's resolution. :class:`SimulatedThermocouples` turns the t
 temperatures into that reading:
 
 ``y <- y + (1 - exp(-dt / tau)) (T - y)`` (first-order lag, exact for ``T`` held over ``dt``), then
-``reading = round((y + offset + N(0, noise)) / resolution) * resolution``.
+``reading = round((y + offset + N(0, noise)) / resolution) * resolution``, counted in Celsius as
+the converter does.
 
 Defaults: 0.3 s lag (a 0.13 mm exposed junction on a 0.15 mm wire: of the order of the wire's own
 bare-wire time constant; the sleeve model's fast mode is 3 s, so the probe is much faster than the
@@ -26,6 +27,8 @@ from twin.errors import InvalidParameter
 from twin.params import TENDON_NAMES
 
 __all__ = ["ThermocoupleSpec", "SimulatedThermocouples"]
+
+KELVIN_OFFSET = 273.15
 
 
 @dataclass(frozen=True)
@@ -87,9 +90,9 @@ class SimulatedThermocouples:
         true = np.asarray(true_temperature_k, dtype=float)
         gain = -math.expm1(-max(float(dt_s), 0.0) / self.spec.time_constant_s)
         self._junction_k += gain * (true - self._junction_k)
-        reading = self._junction_k + self.spec.offset_k
+        reading_c = self._junction_k - KELVIN_OFFSET + self.spec.offset_k
         if self.spec.noise_std_k > 0:
-            reading = reading + self.rng.normal(0.0, self.spec.noise_std_k, reading.shape)
-        if self.spec.resolution_k > 0:
-            reading = np.round(reading / self.spec.resolution_k) * self.spec.resolution_k
-        return np.asarray(reading, dtype=float)
+            reading_c = reading_c + self.rng.normal(0.0, self.spec.noise_std_k, reading_c.shape)
+        if self.spec.resolution_k > 0:  # the converter counts in Celsius
+            reading_c = np.round(reading_c / self.spec.resolution_k) * self.spec.resolution_k
+        return np.asarray(reading_c + KELVIN_OFFSET, dtype=float)
