@@ -13,7 +13,7 @@ A plane plant is any :data:`PlantFactory`; :func:`plane_plant` adapts a four-dut
 the rig) to one plane. The closed-loop experiments can sample and hold the measurement
 (``sample_period_s``) as the 5 Hz cameras do, with the sample's own time stamp, so the derivative
 sees what it sees on the rig. This module never imports the simulator: the twin's plant is built in
-``twin/commands/tune.py`` (``python -m twin.app.commands.tune``), which passes it in.
+``twin/app/tuning.py`` (``catheter-twin tune``), which passes it in.
 """
 
 from __future__ import annotations

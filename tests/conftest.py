@@ -1,18 +1,15 @@
-"""Shared test set-up: off-screen rendering through EGL, and the ``render`` marker's skip.
+"""Shared test set-up: the ``render`` marker's skip, and vision fixtures.
 
-``MUJOCO_GL`` must be set before anything imports mujoco, so it is set here, first. Tests marked
-``render`` are skipped (not failed) when no EGL context can be made on this machine.
+The renderer makes its own off-screen context (``twin/vision/gl.py``: EGL unless ``MUJOCO_GL`` names
+another backend), so nothing needs setting here. Tests marked ``render`` are skipped (not failed)
+when no such context can be made on this machine.
 """
 
 from __future__ import annotations
 
-import os
+import functools
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import functools  # noqa: E402
-
-import pytest  # noqa: E402
+import pytest
 
 
 @functools.cache
@@ -21,13 +18,15 @@ def egl_problem() -> str:
     try:
         import mujoco
 
+        from twin.vision.render import StereoRenderer
+
         model = mujoco.MjModel.from_xml_string(
-            "<mujoco><worldbody><geom type='sphere' size='0.1'/></worldbody></mujoco>"
+            "<mujoco><worldbody><geom type='sphere' size='0.1'/>"
+            "<camera name='c' pos='0 -1 0' xyaxes='1 0 0 0 0 1'/></worldbody></mujoco>"
         )
-        renderer = mujoco.Renderer(model, 16, 16)
+        renderer = StereoRenderer(model, 16, 16, cameras=("c",))
         try:
-            renderer.update_scene(mujoco.MjData(model))
-            renderer.render()
+            renderer.render(mujoco.MjData(model))
         finally:
             renderer.close()
     except Exception as exc:  # any failure to make a context means: no rendering here

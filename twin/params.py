@@ -2,7 +2,7 @@
 
 One source of truth: the MJCF builder, the thermal model, the SMA tendons, the renderer and the plots
 read the same :class:`TwinParams` object. Defaults are the thesis catheter (Veeramani 2009, Table 2.1,
-see ``../shared/spec/thesis-facts.md``); every field's metadata carries its unit, allowed range and
+see docs/decisions.md and the model README); every field's metadata carries its unit, allowed range and
 source. Parameters load from and save to TOML (default file ``twin/data/params.toml``, package data).
 
 Example:

@@ -1,4 +1,4 @@
-"""The ``catheter-twin`` command line: one sub-command module per area under ``twin/commands``.
+"""The ``catheter-twin`` command line: one sub-command module per area under ``twin/app/commands``.
 
 Errors the package raises on purpose (:class:`twin.errors.TwinError`) print one line and exit 2;
 anything else is a bug and keeps its traceback.

@@ -1,6 +1,6 @@
 """The in-process twin as an IO backend: what the rig would give, from the simulated catheter.
 
-:class:`TwinBackend` implements :class:`twin.io.protocol.BaseBackend` over :class:`twin.sim.Twin`
+:class:`TwinBackend` implements :class:`twin.io.protocol.BaseBackend` over :class:`twin.sim.catheter.Twin`
 like a rig clock: the first :meth:`read` after :meth:`configure` is the sample at t = 0, and each
 later :meth:`read` advances the twin one control period under the duty last written, then samples
 it. A sample carries what the rig could report and nothing else:

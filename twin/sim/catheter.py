@@ -3,7 +3,7 @@
 Each HRNN update (every ``loop.hrnn_update_steps`` physics steps):
 
 1. the thermal state advances over the elapsed time from the PWM duty or the current (exact ZOH of
-   (2.22), ``twin/thermal.py``);
+   (2.22), ``twin/thermal/twolag.py``);
 2. each tendon's strain is read from MuJoCo's tendon length: eps = eps_p + (l - l_straight) / L
    (thesis 2.9/2.40: the pre-strain eps_p holds in the straight pose);
 3. the stress follows from the series HRNN's linearisation eps = C sigma + X (3.19, 3.23) at that

@@ -1,6 +1,6 @@
 """Reading isobaric SMA heating/cooling curves in the Flexinol format.
 
-The format (``/work/shared/data/flexinol/README.md``, copied to ``models/materials/data/``): one
+The format (``twin/data/flexinol/README.md``): one
 header line ``Temperature Strain Stress`` and whitespace-separated rows in degrees Celsius,
 dimensionless strain and MPa. Each file is one heating and cooling under a nominally constant
 tensile stress. Inside the twin the curve is held in SI units (K, Pa).
