@@ -256,8 +256,8 @@ def run_loop(
     drive.reset()
     observer.reset()
     zero = np.zeros(N)
-    wall0 = time.perf_counter()
     with backend:
+        wall0 = time.perf_counter()  # the loop's own time: not the backend's set-up
         sample = backend.read()
         for index in tqdm(
             range(n_periods + 1), disable=not progress, unit="step", desc=description
@@ -297,5 +297,5 @@ def run_loop(
             sample = backend.read()
             observer.advance(safe, sample.t_s - t)
             result.periods = index + 1
-    result.wall_s = time.perf_counter() - wall0
+        result.wall_s = time.perf_counter() - wall0
     return result

@@ -34,6 +34,7 @@ class ThermalObserver:
 
     def __init__(self, params: ThermalParams | TwinParams) -> None:
         self.model = TwoLagThermal(params, len(TENDON_NAMES))
+        self._i_max2 = self.model.params.max_current_a**2
 
     def reset(self, temperature_k: ArrayLike | None = None) -> None:
         """Back to ambient (the rig is switched on cold), or to a known steady temperature [K]."""
@@ -42,10 +43,21 @@ class ThermalObserver:
     def advance(self, duty: ArrayLike, dt_s: float) -> NDArray[np.float64]:
         """Advance ``dt_s`` with ``duty`` held (the duty just written); returns the estimate [K].
 
+        The step is rounded to the nanosecond, so the exact ZOH factors of a steady control period
+        are computed once (a rig's jittering clock gives a new dt each period; 1 ns of a 3 s mode
+        changes nothing).
+
         Raises:
-            InvalidInput: a duty outside [0, 1] or NaN (the guard never writes one).
+            InvalidInput: a duty outside [0, 1] or NaN, or a negative step (the guard and the
+                backends never give one).
         """
-        return self.model.step_duty(duty, dt_s)
+        u = np.asarray(duty, dtype=float)
+        dt = round(float(dt_s), 9)
+        if u.shape != (len(TENDON_NAMES),) or not (
+            dt >= 0.0 and all(0.0 <= x <= 1.0 for x in u.tolist())
+        ):
+            return self.model.step_duty(duty, dt_s)  # the checked path names what is wrong
+        return self.model.advance_unchecked(u * self._i_max2, dt)
 
     @property
     def temperature_k(self) -> NDArray[np.float64]:
