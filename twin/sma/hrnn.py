@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -670,7 +672,11 @@ def save_hrnn(path: str | Path, neurons: ThreePhaseNeurons, metadata: dict[str, 
 
     The metadata stored is ``{"schema", "schema_version", "units"}`` plus the caller's keys
     (provenance: data file, fit settings, date, ...), which must be JSON-serialisable and must not
-    use the reserved keys.
+    use the reserved keys. The file is written to a temporary name next to ``path`` and renamed,
+    so a failure never leaves a partial file (nor destroys an existing one).
+
+    Raises:
+        InvalidInput: reserved or non-JSON metadata, or a folder that does not exist.
     """
     bad = [k for k in _RESERVED_META if k in metadata]
     if bad:
@@ -685,8 +691,18 @@ def save_hrnn(path: str | Path, neurons: ThreePhaseNeurons, metadata: dict[str, 
     arrays.update({n: np.asarray(getattr(neurons, n)) for n in _BATCH_FIELDS})
     arrays.update({n: np.asarray(getattr(neurons, n)) for n in _SCALAR_FIELDS})
     arrays["metadata_json"] = np.asarray(text)
-    with open(Path(path), "wb") as fh:
-        np.savez(fh, **arrays)  # type: ignore[arg-type]
+    out = Path(path)
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise InvalidInput(f"cannot write {out}: folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def load_hrnn(path: str | Path) -> tuple[ThreePhaseNeurons, dict[str, Any]]:

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,24 +24,7 @@ from twin.sma.material import (
     load_material_with_metadata,
 )
 
-__all__ = ["register", "write_model_atomically"]
-
-
-def write_model_atomically(
-    path: str | Path, neurons: ThreePhaseNeurons, meta: dict[str, Any]
-) -> None:
-    """:func:`save_hrnn` to a temporary file next to ``path``, then rename: never a partial file."""
-    out = Path(path)
-    if out.parent and not out.parent.is_dir():
-        raise InvalidInput(f"--out {str(out)!r}: folder {str(out.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent or ".")
-    os.close(fd)
-    try:
-        save_hrnn(tmp, neurons, meta)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+__all__ = ["register"]
 
 
 def _check_out(path: str) -> None:
@@ -82,7 +63,7 @@ def _fit(args: argparse.Namespace) -> int:
             for f in files
         },
     }
-    write_model_atomically(args.out, result.neurons, meta)
+    save_hrnn(args.out, result.neurons, meta)
     report = {
         "out": args.out,
         "n_neurons": result.neurons.n_neurons,
@@ -139,7 +120,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         "calibration": cal.to_dict(),
         "calibration_report": rep,
     }
-    write_model_atomically(args.out, out, meta)
+    save_hrnn(args.out, out, meta)
     report = {"out": args.out, "calibration": cal.to_dict(), **rep}
     print(json.dumps(report) if args.json else f"wrote {args.out}: {cal}")
     return 0
