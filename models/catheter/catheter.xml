@@ -543,6 +543,10 @@
     <general name="yz-" class="tension" tendon="yz-"/>
   </actuator>
 
+  <custom>
+    <numeric name="catheter_segment_joints" size="1" data="20"/>
+  </custom>
+
   <keyframe>
     <key name="straight"/>
   </keyframe>

@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "twin.app.commands.hrnn",
     "twin.app.commands.vision",
     "twin.app.commands.tune",
+    "twin.app.commands.ik",
     "twin.app.commands.bench",
 )
 

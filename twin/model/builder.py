@@ -15,6 +15,14 @@ The tube is a chain of rigid links joined by hinge pairs (mujoco-modeling.md 3, 
   (``tendon_stiffness``, deadband ``tendon_lengthspring``), zero in the file and set each HRNN update
   by the SMA loop (architecture.md; docs/decisions.md says which one the loop uses).
 
+Multi-segment catheters (thesis future work 3): ``build_catheter_spec(params, segments=2)`` splits
+the N joint pairs into consecutive segments, each bent by its own four tendons (``xz+.1`` ... for the
+proximal one, ``xz+.2`` ... for the next; the distal segment's tendons run through the proximal
+one), with a frame site ``segment_<k>_end`` where each segment ends. The custom numeric
+``catheter_segment_joints`` lists the joint pairs of each segment, so a solver reads the segment
+count from the model. The simulated plant (``twin.sim``) drives one segment; the multi-segment
+model serves inverse kinematics (``controllers/ik.py``).
+
 The rig (``scene.xml``) adds the two cameras, white backdrops, lights and the black base clamp; it
 includes ``catheter.xml`` so the catheter file stays usable on its own.
 """
@@ -33,6 +41,9 @@ from twin.params import TENDON_NAMES, CameraParams, TwinParams
 
 __all__ = [
     "MODEL_DIR",
+    "SEGMENT_JOINTS_NUMERIC",
+    "segment_joint_counts",
+    "segment_tendon_names",
     "ChainLayout",
     "chain_layout",
     "build_catheter_spec",
@@ -47,6 +58,27 @@ __all__ = [
 MODEL_DIR = Path("models") / "catheter"
 """Where ``catheter-twin model build`` writes by default: relative to the current folder, so run
 from the repository root it regenerates the committed ``models/catheter`` files."""
+
+SEGMENT_JOINTS_NUMERIC = "catheter_segment_joints"
+"""Custom numeric of the catheter model: the number of joint pairs of each segment, base first."""
+
+
+def segment_joint_counts(n_pairs: int, segments: int) -> tuple[int, ...]:
+    """Joint pairs per segment: as equal as possible, the remainder to the distal segments."""
+    if not (isinstance(segments, int) and 1 <= segments <= n_pairs // 2):
+        raise ModelError(
+            f"segments = {segments!r}: allowed 1..{n_pairs // 2} for {n_pairs} joint pairs"
+        )
+    base, extra = divmod(n_pairs, segments)
+    return tuple(base + (1 if k >= segments - extra else 0) for k in range(segments))
+
+
+def segment_tendon_names(segments: int) -> list[tuple[str, ...]]:
+    """Tendon names per segment: ``xz+ ... yz-`` for one segment, ``xz+.1 ... yz-.2`` for two."""
+    if segments == 1:
+        return [tuple(TENDON_NAMES)]
+    return [tuple(f"{t}.{k + 1}" for t in TENDON_NAMES) for k in range(segments)]
+
 
 # Tendon directions in the base frame: xz+ at +x, xz- at -x, yz+ at +y, yz- at -y (architecture.md).
 TENDON_DIRECTIONS: dict[str, tuple[float, float]] = {
@@ -195,9 +227,18 @@ def _add_visual_capsule(
     body.add_geom(cls, name=name, fromto=[0, 0, 0, 0, 0, length], size=[radius, 0, 0])
 
 
-def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
-    """The catheter alone: options, the link chain, tendon sites, tendons and actuators."""
+def build_catheter_spec(params: TwinParams, segments: int = 1) -> mujoco.MjSpec:
+    """The catheter alone: options, the link chain, tendon sites, tendons and actuators.
+
+    Args:
+        params: All parameters.
+        segments: Independently bent segments, each with its own four tendons (see the module).
+    """
     lay = chain_layout(params)
+    counts = segment_joint_counts(lay.n_segments, segments)
+    # the last joint pair of each segment; the segment ends half a link after it (mid layout)
+    ends = [sum(counts[: k + 1]) for k in range(segments)]
+    names = segment_tendon_names(segments)
     a = params.tendon.offset_m
     spec = mujoco.MjSpec()
     spec.modelname = "catheter"
@@ -226,7 +267,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
     base = spec.worldbody.add_body(name="catheter_base")
     base.add_site(classes.frame_site, name="base", pos=[0, 0, 0])
     parent = base
-    sites: dict[str, list[str]] = {t: [] for t in TENDON_NAMES}
+    sites: dict[str, list[str]] = {t: [] for group in names for t in group}
     n_links = len(lay.link_lengths_m)
     for i, length in enumerate(lay.link_lengths_m):
         pos = [0.0, 0.0, 0.0] if i == 0 else [0.0, 0.0, lay.link_lengths_m[i - 1]]
@@ -245,13 +286,23 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
         if body_end > 1e-5:  # a ball larger than the last link leaves that link bare
             _add_visual_capsule(body, classes.visual, f"body_{i:02d}", body_end, body_r)
         first, last = i == 0, i == n_links - 1
-        zs = [0.0 if first else lay.site_gap_m, length if last else length - lay.site_gap_m]
-        for t in TENDON_NAMES:
-            dx, dy = TENDON_DIRECTIONS[t]
-            for k, z in enumerate(zs):
-                name = f"{t}_{i:02d}{'ab'[k]}"
-                body.add_site(classes.tendon_site, name=name, pos=[a * dx, a * dy, z])
-                sites[t].append(name)
+        for group, end in zip(names, ends, strict=True):
+            if i > end:
+                continue
+            # a segment's tendons end mid-link after its last joint (the tip for the last one)
+            end_z = length if last else (length / 2.0 if i == end else length - lay.site_gap_m)
+            zs = [0.0 if first else lay.site_gap_m, end_z]
+            for t, base_name in zip(group, TENDON_NAMES, strict=True):
+                dx, dy = TENDON_DIRECTIONS[base_name]
+                for k, z in enumerate(zs):
+                    name = f"{t}_{i:02d}{'ab'[k]}"
+                    body.add_site(classes.tendon_site, name=name, pos=[a * dx, a * dy, z])
+                    sites[t].append(name)
+        for k, end in enumerate(ends[:-1]):
+            if i == end:
+                body.add_site(
+                    classes.frame_site, name=f"segment_{k + 1}_end", pos=[0, 0, length / 2]
+                )
         if last:
             body.add_site(classes.frame_site, name="tip", pos=[0, 0, length])
             body.add_site(classes.frame_site, name="tip_marker", pos=[0, 0, length])
@@ -265,7 +316,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
             )
         parent = body
 
-    for t in TENDON_NAMES:
+    for t in (t for group in names for t in group):
         ten = spec.add_tendon(classes.sma_tendon, name=t)
         for s in sites[t]:
             ten.wrap_site(s)
@@ -275,6 +326,7 @@ def build_catheter_spec(params: TwinParams) -> mujoco.MjSpec:
         act.set_to_motor()
         act.gear[0] = -1.0  # set_to_motor resets the gear: positive ctrl pulls
 
+    spec.add_numeric(name=SEGMENT_JOINTS_NUMERIC, data=[float(c) for c in counts])
     key = spec.add_key(name="straight")
     key.qpos = [0.0] * (2 * lay.n_segments)
     return spec

@@ -11,7 +11,14 @@ import math
 
 import numpy as np
 
-__all__ = ["wrap_deg", "step_metrics", "tracking_metrics", "tendon_energy_j", "pulse_metrics"]
+__all__ = [
+    "wrap_deg",
+    "step_metrics",
+    "tracking_metrics",
+    "tendon_energy_j",
+    "pulse_metrics",
+    "path_metrics",
+]
 
 
 def wrap_deg(angle_deg: np.ndarray) -> np.ndarray:
@@ -147,3 +154,37 @@ def pulse_metrics(
             peaks.append(float(np.max(temp[sel])))
     metrics["peak_temperature_k_per_cycle"] = peaks
     return metrics
+
+
+def path_metrics(
+    t_s: np.ndarray,
+    tip_m: np.ndarray,
+    targets_m: np.ndarray,
+    windows_s: list[tuple[float, float]] | tuple[tuple[float, float], ...],
+    *,
+    settle_window_s: float = 1.0,
+    reached_mm: float = 1.0,
+) -> dict[str, object]:
+    """How well the tip visited a path of targets (thesis 4.5.2, ablation points).
+
+    Each target's error is the mean distance of the tip from it over the last ``settle_window_s``
+    of its window (when the tip should be there); ``points_reached`` counts errors within
+    ``reached_mm``. ``path_rms_error_mm`` / ``path_max_error_mm`` are the RMS / largest of them.
+    """
+    tip = np.asarray(tip_m, dtype=float)
+    errors = []
+    for target, (t0, t1) in zip(np.asarray(targets_m, dtype=float), windows_s, strict=True):
+        sel = (t_s >= max(t0, t1 - settle_window_s)) & (t_s <= t1)
+        if not np.any(sel):
+            errors.append(float("nan"))
+            continue
+        errors.append(float(np.mean(np.linalg.norm(tip[sel] - target, axis=1)) * 1e3))
+    arr = np.asarray(errors)
+    finite = arr[np.isfinite(arr)]
+    return {
+        "point_errors_mm": errors,
+        "points_reached": int(np.sum(finite <= reached_mm)),
+        "points_total": len(errors),
+        "path_rms_error_mm": float(np.sqrt(np.mean(finite**2))) if finite.size else float("nan"),
+        "path_max_error_mm": float(np.max(finite)) if finite.size else float("nan"),
+    }

@@ -79,9 +79,14 @@ def plot_run(log: dict[str, np.ndarray], out_dir: Path, title: str) -> list[Path
 
 
 def plot_tracking(
-    log: dict[str, np.ndarray], out_dir: Path, title: str, length_m: float
+    log: dict[str, np.ndarray],
+    out_dir: Path,
+    title: str,
+    length_m: float,
+    targets_m: Any = None,
 ) -> list[Path]:
-    """Closed-loop plots: theta and phi vs reference, plane errors, duties; tip path vs reference."""
+    """Closed-loop plots: theta and phi vs reference, plane errors, duties; tip path vs reference
+    (and the tip targets, numbered, when given)."""
     from twin.kinematics import plane_angles, tip_position
     from twin.records.metrics import wrap_deg
 
@@ -119,6 +124,11 @@ def plot_tracking(
     fig, axes = _subplots(1, 2, figsize=(10, 5))
     for ax, (i, j, names) in zip(axes, ((0, 1, ("x", "y")), (0, 2, ("x", "z"))), strict=True):
         ax.plot(ref_tip[:, i] * 1e3, ref_tip[:, j] * 1e3, "k:", label="reference")
+        if targets_m is not None:
+            pts = np.asarray(targets_m, dtype=float) * 1e3
+            ax.plot(pts[:, i], pts[:, j], "rx", ms=8, mew=2, label="targets")
+            for k, pt in enumerate(pts):
+                ax.annotate(str(k + 1), (pt[i], pt[j]), textcoords="offset points", xytext=(4, 4))
         ax.plot(log["tip_true_m"][:, i] * 1e3, log["tip_true_m"][:, j] * 1e3, label="true tip")
         ax.plot(
             log["tip_measured_m"][:, i] * 1e3,

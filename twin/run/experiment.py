@@ -22,7 +22,13 @@ from twin.io.protocol import IOBackend
 from twin.io.safety import SafetyGuard
 from twin.params import TwinParams
 from twin.records.log import RunRecorder, check_writable
-from twin.records.metrics import pulse_metrics, step_metrics, tendon_energy_j, tracking_metrics
+from twin.records.metrics import (
+    path_metrics,
+    pulse_metrics,
+    step_metrics,
+    tendon_energy_j,
+    tracking_metrics,
+)
 from twin.records.plots import plot_run, plot_tracking
 from twin.records.video import VideoRecorder
 from twin.run.folder import run_header, sigterm_as_interrupt
@@ -87,6 +93,12 @@ def _closed_loop_metrics(
                 log["phi_deg"],
                 float(log["theta_ref_deg"][-1]),
                 float(log["phi_ref_deg"][-1]),
+            )
+        )
+    if scenario.targets_m is not None and scenario.target_windows_s is not None:
+        out.update(
+            path_metrics(
+                t, log["tip_true_m"], np.asarray(scenario.targets_m), scenario.target_windows_s
             )
         )
     if scenario.tracking_window_s is not None:
@@ -209,7 +221,7 @@ def run_experiment(
                 title = f"{scenario.name}: {scenario.description}"
             plot_run(log, out_dir, title)
             if scenario.closed_loop:
-                plot_tracking(log, out_dir, title, params.tube.length_m)
+                plot_tracking(log, out_dir, title, params.tube.length_m, scenario.targets_m)
             rec.finish(summary)
     finally:
         for sink in sinks:

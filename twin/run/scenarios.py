@@ -56,6 +56,7 @@ SCENARIO_OPTIONS: dict[str, str] = {
     "current_a": "--current",
     "input_path": "--input",
     "waypoints_path": "--file",
+    "points_path": "--points",
     "duration_s": "--duration",
 }
 """Builder keyword -> the CLI option that sets it."""
@@ -83,6 +84,8 @@ class Scenario:
         step: True for a set-point step (rise, settling, overshoot, steady state are measured).
         options: The options that made it, for the summary.
         clipped_rows: Reference samples clipped to the reachable range.
+        targets_m: Tip targets in the base frame [m] (a path of points), or None.
+        target_windows_s: (t0, t1) of each target: when the reference asks for it.
     """
 
     name: str
@@ -96,8 +99,10 @@ class Scenario:
     pulse_on_fraction: float = 0.5
     tracking_window_s: tuple[float, float] | None = None
     step: bool = False
-    options: dict[str, float] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
     clipped_rows: int = 0
+    targets_m: tuple[tuple[float, float, float], ...] | None = None
+    target_windows_s: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         if (self.reference_at is None) == (self.input_at is None):
@@ -139,6 +144,7 @@ class ScenarioEntry:
         options: Builder keywords it reads (keys of :data:`SCENARIO_OPTIONS`).
         build: keyword options -> :class:`Scenario` (loop scenarios).
         check: (params, out_dir) -> summary, for ``check`` scenarios that make their own folder.
+        needs_params: The builder takes ``params`` (the run's parameters), e.g. to build a model.
     """
 
     name: str
@@ -147,6 +153,7 @@ class ScenarioEntry:
     options: frozenset[str]
     build: Callable[..., Scenario] | None = None
     check: Callable[[TwinParams, Path], dict[str, Any]] | None = None
+    needs_params: bool = False
 
 
 SCENARIOS: dict[str, ScenarioEntry] = {}
@@ -161,6 +168,7 @@ def register_scenario(
     *,
     build: Callable[..., Scenario] | None = None,
     check: Callable[[TwinParams, Path], dict[str, Any]] | None = None,
+    needs_params: bool = False,
     replace: bool = False,
 ) -> ScenarioEntry:
     """Add a scenario to :data:`SCENARIOS` (one call per scenario).
@@ -178,7 +186,7 @@ def register_scenario(
         raise InvalidInput(f"scenario {name!r}: unknown options {sorted(unknown)}")
     if (check is None) == (kind == "check") or (build is None) == (kind != "check"):
         raise InvalidInput(f"scenario {name!r}: a {kind} scenario needs exactly its builder")
-    entry = ScenarioEntry(name, kind, summary, frozenset(options), build, check)
+    entry = ScenarioEntry(name, kind, summary, frozenset(options), build, check, needs_params)
     SCENARIOS[name] = entry
     return entry
 
@@ -198,8 +206,10 @@ def scenario_entry(name: str) -> ScenarioEntry:
         ) from None
 
 
-def make_scenario(name: str, **options: Any) -> Scenario:
+def make_scenario(name: str, params: TwinParams | None = None, **options: Any) -> Scenario:
     """Build the loop scenario ``name`` from its options (None means: the scenario's default).
+
+    ``params`` (default: the packaged parameters) reaches the builders that ask for it.
 
     Raises:
         UnknownName: no such scenario.
@@ -218,6 +228,10 @@ def make_scenario(name: str, **options: Any) -> Scenario:
     duration = given.pop("duration_s", None)
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise InvalidInput(f"--duration {duration!r}: must be a positive number of seconds")
+    if entry.needs_params:
+        from twin.params import load_params
+
+        given["params"] = params if params is not None else load_params()
     if "duration_s" in entry.options:
         return entry.build(**given, duration_s=duration)
     return entry.build(**given).with_duration(duration)

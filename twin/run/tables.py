@@ -17,31 +17,35 @@ import numpy as np
 from twin.errors import InvalidInput
 from twin.params import TENDON_NAMES
 
-__all__ = ["read_time_table", "read_duty_csv", "read_waypoints_csv", "THETA_REACHABLE_DEG"]
+__all__ = [
+    "read_time_table",
+    "read_duty_csv",
+    "read_waypoints_csv",
+    "read_points_csv",
+    "THETA_REACHABLE_DEG",
+]
 
 THETA_REACHABLE_DEG = 90.0
 """Largest reference the twin accepts unclipped: the thesis' maximum bend (thesis-facts.md)."""
 
 
-def read_time_table(
+def _read_rows(
     path: Path,
-    header: list[str],
+    headers: list[list[str]],
     what: str,
-    check_row: Callable[[list[float]], str | None] = lambda values: None,
-) -> np.ndarray:
-    """Rows of numbers under ``header`` with a strictly increasing first column (time [s]).
-
-    Raises :class:`InvalidInput` naming the file and line for an unreadable file, a wrong header, a
-    wrong column count, non-numeric or non-finite values, times that do not increase, or a row that
-    ``check_row`` rejects (it returns the reason, or None).
-    """
+    check_row: Callable[[list[float]], str | None],
+) -> tuple[list[str], list[list[float]]]:
+    """The header (one of ``headers``) and the numeric rows of a CSV file, checked line by line."""
     try:
         with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
     except OSError as exc:
         raise InvalidInput(f"cannot read {what} file {path}: {exc.strerror}") from exc
-    if not rows or [c.strip() for c in rows[0]] != header:
-        raise InvalidInput(f"{path}:1: header must be {', '.join(header)}")
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{path}: not a UTF-8 text file ({what} CSV expected)") from None
+    header = [c.strip() for c in rows[0]] if rows else []
+    if header not in headers:
+        raise InvalidInput(f"{path}:1: header must be {' or '.join(', '.join(h) for h in headers)}")
     data: list[list[float]] = []
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
@@ -57,12 +61,36 @@ def read_time_table(
         reason = check_row(values)
         if reason:
             raise InvalidInput(f"{path}:{lineno}: {reason}")
-        if data and values[0] <= data[-1][0]:
-            raise InvalidInput(f"{path}:{lineno}: time {values[0]} does not increase")
         data.append(values)
     if not data:
         raise InvalidInput(f"{path}: no data rows")
-    return np.asarray(data)
+    return header, data
+
+
+def read_time_table(
+    path: Path,
+    header: list[str],
+    what: str,
+    check_row: Callable[[list[float]], str | None] = lambda values: None,
+) -> np.ndarray:
+    """Rows of numbers under ``header`` with a strictly increasing first column (time [s]).
+
+    Raises :class:`InvalidInput` naming the file and line for an unreadable file, a wrong header, a
+    wrong column count, non-numeric or non-finite values, times that do not increase, or a row that
+    ``check_row`` rejects (it returns the reason, or None).
+    """
+    previous: list[float] = []
+
+    def check(values: list[float]) -> str | None:
+        reason = check_row(values)
+        if reason:
+            return reason
+        if previous and values[0] <= previous[0]:
+            return f"time {values[0]} does not increase"
+        previous[:] = values
+        return None
+
+    return np.asarray(_read_rows(path, [header], what, check)[1])
 
 
 def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -95,3 +123,21 @@ def read_waypoints_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         raise InvalidInput(f"{path}: needs at least two waypoints")
     clipped = int(np.sum(arr[:, 1] > THETA_REACHABLE_DEG))
     return arr[:, 0], np.minimum(arr[:, 1], THETA_REACHABLE_DEG), arr[:, 2], clipped
+
+
+def read_points_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Tip target rows ``x_m, y_m, z_m[, dwell_s]`` (base frame) -> (points (n, 3), dwell (n,)).
+
+    Dwell times must be positive; None when the file has no dwell column (the caller's default).
+    """
+
+    def check(values: list[float]) -> str | None:
+        if len(values) == 4 and values[3] <= 0:
+            return f"dwell_s {values[3]} must be > 0"
+        return None
+
+    header, rows = _read_rows(
+        path, [["x_m", "y_m", "z_m"], ["x_m", "y_m", "z_m", "dwell_s"]], "points", check
+    )
+    arr = np.asarray(rows)
+    return arr[:, :3], (arr[:, 3] if len(header) == 4 else None)

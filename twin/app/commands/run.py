@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from twin.app import targeting  # noqa: F401  (registers the ablation-path scenario)
 from twin.app.compose import DEFAULT_CAMERA_RATE_HZ, replay_run, run_on_twin
 from twin.errors import InvalidInput
 from twin.params import load_params
@@ -84,7 +85,9 @@ def _run(args: argparse.Namespace) -> int:
         current_a=args.current,
         input_path=Path(args.input) if args.input else None,
         waypoints_path=Path(args.file) if args.file else None,
+        points_path=Path(args.points) if args.points else None,
         duration_s=args.duration,
+        params=params,
     )
     if scenario.closed_loop:
         summary = run_on_twin(
@@ -173,6 +176,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--theta", type=float, default=None, help="step/circle: theta reference [deg]")
     p.add_argument("--phi", type=float, default=None, help="step: phi reference [deg]")
     p.add_argument("--file", default=None, help="waypoints CSV: t_s, theta_deg, phi_deg")
+    p.add_argument(
+        "--points", default=None, help="ablation-path CSV: x_m, y_m, z_m[, dwell_s] (base frame)"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_run)
 
