@@ -170,3 +170,16 @@ def test_ablation_path_through_the_controller_reaches_its_points(tmp_path, ik):
     assert summary["points_total"] == 2 and summary["points_reached"] == 2, summary
     assert summary["path_max_error_mm"] < 1.0
     assert (tmp_path / "run" / "tip_path.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_default_ablation_path_through_the_cameras_reaches_every_point_within_1_mm(tmp_path):
+    # the issue-12 bar: the best controller (pid, docs/controllers.md) through the cameras
+    scenario = make_scenario("ablation-path", params=PARAMS)
+    summary = run_on_twin(scenario, PARAMS, tmp_path / "run", "pid", sensor="camera", video=False)
+    assert summary["points_total"] == 8 and summary["points_reached"] == 8, summary[
+        "point_errors_mm"
+    ]
+    assert summary["path_max_error_mm"] < 1.0
+    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
