@@ -19,8 +19,11 @@ Example:
 
 from twin.errors import (
     DataFileError,
+    FaultError,
+    HardwareError,
     InvalidInput,
     InvalidParameter,
+    LinkError,
     ModelError,
     PhysicsError,
     TwinError,
@@ -43,4 +46,7 @@ __all__ = [
     "PhysicsError",
     "DataFileError",
     "UnknownName",
+    "HardwareError",
+    "LinkError",
+    "FaultError",
 ]

@@ -14,6 +14,9 @@ __all__ = [
     "PhysicsError",
     "DataFileError",
     "UnknownName",
+    "HardwareError",
+    "LinkError",
+    "FaultError",
 ]
 
 
@@ -49,3 +52,26 @@ class PhysicsError(TwinError, RuntimeError):
 
 class DataFileError(TwinError, ValueError):
     """A data file (measurements, material, calibration) is malformed, truncated or mismatched."""
+
+
+class HardwareError(TwinError, RuntimeError):
+    """A hardware driver or device is missing or refused a configuration (named in the message)."""
+
+
+class LinkError(TwinError, ConnectionError):
+    """The link to a rig (the virtual rig's socket, a device) is down, stalled or answered wrongly."""
+
+
+class FaultError(TwinError, RuntimeError):
+    """A run stopped on a latched fault (lost link, watchdog, stale sensor, over-temperature,
+    controller error): every output was zeroed and the log holds the run up to the fault.
+
+    Attributes:
+        reason: What latched, in words (also the message).
+        t_s: When the fault was detected [s] (loop time).
+    """
+
+    def __init__(self, reason: str, t_s: float = float("nan")) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.t_s = t_s

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "twin.app.commands.vision",
     "twin.app.commands.tune",
     "twin.app.commands.ik",
+    "twin.app.commands.hil",
     "twin.app.commands.bench",
 )
 

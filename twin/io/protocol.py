@@ -67,6 +67,8 @@ class Sample:
             only; the controller and the guard never see it (they see what the rig gives).
         frame_index: index of ``frames`` in the backend's frame sequence (PNG numbering of a saved
             run), -1 when this sample has none.
+        temperatures_t_s: when ``temperatures_k`` was measured [s, the sample's clock]; None when
+            it is as new as the sample (or there are no temperatures). A stale reading is a fault.
     """
 
     t_s: float
@@ -76,6 +78,7 @@ class Sample:
     flags: int = 0
     truth: Mapping[str, Any] | None = None
     frame_index: int = -1
+    temperatures_t_s: float | None = None
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.t_s):

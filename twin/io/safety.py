@@ -26,6 +26,9 @@ bit  value  name                  meaning (this step)
 9    512    OVER_TEMP_XZM         xz- over the limit; cut
 10   1024   OVER_TEMP_YZP         yz+ over the limit; cut
 11   2048   OVER_TEMP_YZM         yz- over the limit; cut
+12   4096   FAULT                 a latched fault (link, watchdog, stale sensor, controller
+                                  error): all outputs zero, the run stops (twin.run.faults)
+13   8192   REFERENCE_STALE       a live reference went stale; the last set-point is held
 ==== ====== ===================== ===========================================================
 """
 
@@ -63,6 +66,8 @@ class SafetyFlag(enum.IntFlag):
     OVER_TEMP_XZM = 1 << 9
     OVER_TEMP_YZP = 1 << 10
     OVER_TEMP_YZM = 1 << 11
+    FAULT = 1 << 12
+    REFERENCE_STALE = 1 << 13
 
 
 OVER_TEMPERATURE_BITS = (

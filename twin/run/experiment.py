@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.errors import InvalidInput
+from twin.errors import FaultError, InvalidInput
 from twin.io.protocol import IOBackend
 from twin.io.safety import SafetyGuard
 from twin.params import TwinParams
@@ -130,6 +130,9 @@ def run_experiment(
     guard: SafetyGuard | None = None,
     progress: bool | None = None,
     summary_extra: dict[str, Any] | None = None,
+    pacer: Any | None = None,
+    monitor: Any | None = None,
+    latch_faults: bool = False,
 ) -> dict[str, Any]:
     """Run ``scenario`` on ``backend`` and write its run folder ``out_dir``; returns the summary.
 
@@ -147,6 +150,12 @@ def run_experiment(
         guard: The safety guard (default: from ``params``); unguarded scenarios get none.
         progress: Progress bar (default: when stderr is a terminal).
         summary_extra: More header keys (sensor, backend, camera rate, ...).
+        pacer: Real-time pacing (:class:`twin.run.pacing.RealTimePacer`); its jitter and deadline
+            misses go into the summary.
+        monitor: Fault detection (:class:`twin.run.faults.FaultMonitor`).
+        latch_faults: Faults stop the run: the summary says which (``fault``, ``fault_t_s``,
+            ``complete: false``) and :class:`twin.errors.FaultError` is raised after the folder
+            is written.
     """
     check_writable(out_dir)
     ts = control_period_s if control_period_s is not None else params.loop.control_period_s
@@ -179,21 +188,39 @@ def run_experiment(
             def keep_duration(index: int, sample: Any) -> None:
                 summary["duration_s"] = sample.t_s
 
-            result = run_loop(
-                backend,
-                drive,
-                n,
-                sensor=sensor,
-                observer=ThermalObserver(params),
-                guard=guard,
-                recorder=rec,
-                frame_sinks=sinks,
-                progress=show,
-                description=scenario.name,
-                on_period=keep_duration,
-            )
+            try:
+                result = run_loop(
+                    backend,
+                    drive,
+                    n,
+                    sensor=sensor,
+                    observer=ThermalObserver(params),
+                    guard=guard,
+                    recorder=rec,
+                    frame_sinks=sinks,
+                    progress=show,
+                    description=scenario.name,
+                    on_period=keep_duration,
+                    pacer=pacer,
+                    monitor=monitor,
+                    latch_faults=latch_faults,
+                )
+            except FaultError as fault:
+                log = rec.arrays()
+                summary.update(
+                    fault=fault.reason,
+                    fault_t_s=fault.t_s,
+                    rows_logged=int(len(log["t_s"])),
+                    safety_events=guard.summary() if guard is not None else "off",
+                )
+                if pacer is not None:
+                    summary.update(pacer.summary())
+                rec.abort(summary, f"fault: {fault.reason}")
+                raise
             log = rec.arrays()
             summary.update(_totals(result, log))
+            if pacer is not None:
+                summary.update(pacer.summary())
             if guard is not None:
                 summary["safety_events"] = guard.summary()
             else:

@@ -32,9 +32,9 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from twin.errors import InvalidInput
+from twin.errors import FaultError, InvalidInput, LinkError, TwinError
 from twin.io.protocol import IOBackend, Sample
-from twin.io.safety import SafetyGuard
+from twin.io.safety import SafetyFlag, SafetyGuard
 from twin.measurement import Reference, TipMeasurement
 from twin.params import TENDON_NAMES
 from twin.thermal.observer import ThermalObserver
@@ -164,6 +164,7 @@ class LoopResult:
         wall_s: Wall-clock time of the loop [s].
         controller_s: Time of each ``drive.command`` call [s].
         last_measurement: The measurement of the last sample.
+        fault: The latched fault that stopped the run, or None.
     """
 
     periods: int = 0
@@ -171,6 +172,7 @@ class LoopResult:
     wall_s: float = 0.0
     controller_s: list[float] = field(default_factory=list)
     last_measurement: TipMeasurement | None = None
+    fault: FaultError | None = None
 
 
 def _row(
@@ -226,6 +228,9 @@ def run_loop(
     progress: bool = False,
     description: str = "",
     on_period: Callable[[int, Sample], None] | None = None,
+    pacer: Any | None = None,
+    monitor: Any | None = None,
+    latch_faults: bool = False,
 ) -> LoopResult:
     """Run ``n_periods`` control periods of ``drive`` on ``backend``.
 
@@ -245,6 +250,13 @@ def run_loop(
         progress: Show a progress bar.
         description: Its label.
         on_period: Called after each recorded row with (index, sample) (run-time checks, sweeps).
+        pacer: A :class:`twin.run.pacing.RealTimePacer`: each read waits for its deadline (a
+            real-time run); None runs as fast as the backend answers.
+        monitor: A :class:`twin.run.faults.FaultMonitor` consulted every sample.
+        latch_faults: Turn any exception of the backend or the controller, and every monitor
+            finding, into a latched fault: zero written, a last row with the ``FAULT`` flag, then
+            :class:`twin.errors.FaultError` (hardware runs). Off: exceptions propagate as they are
+            (outputs are zeroed all the same).
 
     Returns:
         The :class:`LoopResult`.
@@ -256,46 +268,75 @@ def run_loop(
     drive.reset()
     observer.reset()
     zero = np.zeros(N)
+    fault: FaultError | None = None
     with backend:
         wall0 = time.perf_counter()  # the loop's own time: not the backend's set-up
-        sample = backend.read()
-        for index in tqdm(
-            range(n_periods + 1), disable=not progress, unit="step", desc=description
-        ):
-            if sample.frames:
-                for sink in sinks:
-                    sink.write(sample.frames)
-            measurement = None if sensor is None else sensor.measure(sample)
-            measured_k = sample.temperatures_k
-            estimate_k = observer.temperature_k
-            seen_k = estimate_k if measured_k is None else measured_k
-            t = sample.t_s
-            reference = drive.reference_at(t)
-            if index == n_periods:  # the final sample: the shutdown writes zero
-                safe, flags = zero, 0
-            else:
-                m = measurement or TipMeasurement.invalid(t, "no tip sensor")
-                c0 = time.perf_counter()
-                duty = drive.command(t, m)
-                result.controller_s.append(time.perf_counter() - c0)
-                if guard is not None:
-                    valid = m.valid if drive.needs_measurement else True
-                    safe, flags = guard.apply(duty, t, seen_k, measurement_valid=valid)
-                else:
-                    safe, flags = np.asarray(duty, dtype=float), 0
-            if recorder is not None:
-                recorder.append(
-                    _row(sample, measurement, reference, safe, flags, estimate_k, measured_k)
-                )
-            if on_period is not None:
-                on_period(index, sample)
-            result.last_measurement = measurement
-            result.t_end_s = t
-            if index == n_periods:
-                break
-            backend.write(safe)
+        if pacer is not None:
+            pacer.start()
+        t = 0.0
+        try:
             sample = backend.read()
-            observer.advance(safe, sample.t_s - t)
-            result.periods = index + 1
+            for index in tqdm(
+                range(n_periods + 1), disable=not progress, unit="step", desc=description
+            ):
+                if sample.frames:
+                    for sink in sinks:
+                        sink.write(sample.frames)
+                measurement = None if sensor is None else sensor.measure(sample)
+                measured_k = sample.temperatures_k
+                estimate_k = observer.temperature_k
+                seen_k = estimate_k if measured_k is None else measured_k
+                t = sample.t_s
+                reference = drive.reference_at(t)
+                if index == n_periods:  # the final sample: the shutdown writes zero
+                    safe, flags = zero, 0
+                else:
+                    m = measurement or TipMeasurement.invalid(t, "no tip sensor")
+                    c0 = time.perf_counter()
+                    duty = drive.command(t, m)
+                    result.controller_s.append(time.perf_counter() - c0)
+                    if guard is not None:
+                        valid = m.valid if drive.needs_measurement else True
+                        safe, flags = guard.apply(duty, t, seen_k, measurement_valid=valid)
+                    else:
+                        safe, flags = np.asarray(duty, dtype=float), 0
+                found = monitor.check(sample, flags) if monitor is not None else None
+                if found is not None:
+                    fault = FaultError(found, t)
+                    safe, flags = zero, flags | SafetyFlag.FAULT
+                if recorder is not None:
+                    recorder.append(
+                        _row(sample, measurement, reference, safe, flags, estimate_k, measured_k)
+                    )
+                if on_period is not None:
+                    on_period(index, sample)
+                result.last_measurement = measurement
+                result.t_end_s = t
+                if fault is not None or index == n_periods:
+                    break
+                backend.write(safe)
+                if pacer is not None:
+                    pacer.wait()
+                sample = backend.read()
+                observer.advance(safe, sample.t_s - t)
+                result.periods = index + 1
+        except Exception as exc:
+            if not latch_faults or isinstance(exc, FaultError):
+                raise
+            where = "link" if isinstance(exc, LinkError | TwinError) else "controller or loop"
+            fault = FaultError(f"{where} fault: {type(exc).__name__}: {exc}", t)
+            fault.__cause__ = exc
+            if recorder is not None:  # the last row: zero duty, the FAULT flag
+                later = result.t_end_s == t and result.last_measurement is not None
+                recorder.append(
+                    {
+                        "t_s": t + (pacer.period_s if (pacer is not None and later) else 0.0),
+                        "duty": zero,
+                        "safety_flags": int(SafetyFlag.FAULT),
+                    }
+                )
         result.wall_s = time.perf_counter() - wall0
+    result.fault = fault
+    if fault is not None and latch_faults:
+        raise fault
     return result

@@ -1,0 +1,148 @@
+"""``catheter-twin rig serve`` (the virtual rig) and ``catheter-twin hil`` (a real-time run on a rig).
+
+Exit codes of ``hil``: 0 done, 2 bad input (unknown backend, no rig at the address, bad channel map:
+nothing was energised), 4 a latched fault stopped the run (the log holds it up to the fault).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from twin.app.hil import IO_KINDS, run_hil
+from twin.errors import FaultError, InvalidInput
+from twin.params import load_params
+from twin.run.folder import default_run_dir
+from twin.run.scenarios import make_scenario, scenario_names
+from twin.run.sensors import sensor_names
+
+__all__ = ["register", "FAULT_EXIT"]
+
+FAULT_EXIT = 4
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from twin.io.rig_server import VirtualRig
+    from twin.thermal.thermocouple import ThermocoupleSpec
+
+    rig = VirtualRig(
+        load_params(args.params),
+        host=args.host,
+        port=args.port,
+        deliver="none" if args.no_render else args.deliver,
+        camera_rate_hz=args.camera_rate,
+        thermocouples=ThermocoupleSpec() if args.thermocouples else None,
+        seed=args.seed,
+    )
+    port = rig.bind()
+
+    def ready(p: int) -> None:
+        if args.port_file:
+            Path(args.port_file).write_text(f"{p}\n", encoding="utf-8")
+        print(f"rig: listening on {args.host}:{p} (Ctrl-C to stop)", flush=True)
+
+    try:
+        rig.serve(args.seconds, on_ready=ready)
+    except KeyboardInterrupt:
+        pass
+    print(f"rig: stopped after {rig.time_s:.1f} s (port {port})", file=sys.stderr)
+    return 0
+
+
+def _hil(args: argparse.Namespace) -> int:
+    if args.io not in IO_KINDS:
+        raise InvalidInput(f"unknown --io {args.io!r}; expected one of {', '.join(IO_KINDS)}")
+    params = load_params(args.params)
+    scenario = make_scenario(
+        args.scenario,
+        theta_deg=args.theta,
+        phi_deg=args.phi,
+        duration_s=args.duration,
+        waypoints_path=Path(args.file) if args.file else None,
+        params=params,
+    )
+    out = Path(args.out) if args.out else default_run_dir(f"hil-{args.scenario}")
+    backend = None
+    if args.io == "nidaqmx":
+        from twin.io.daq import DaqBackend, load_channel_map
+
+        if not args.channels:
+            raise InvalidInput("--io nidaqmx needs --channels MAP.toml")
+        backend = DaqBackend(load_channel_map(args.channels), camera=args.camera)
+    elif args.io == "replay":
+        raise InvalidInput("--io replay: use `catheter-twin replay LOG.h5` (offline, exact)")
+    try:
+        summary = run_hil(
+            scenario,
+            params,
+            out,
+            args.controller,
+            io=args.io,
+            rig=args.rig,
+            sensor=args.sensor,
+            seed=args.seed,
+            backend=backend,
+        )
+    except FaultError as fault:
+        print(
+            f"catheter-twin: fault: {fault.reason} (outputs zeroed; log in {out})", file=sys.stderr
+        )
+        return FAULT_EXIT
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        keys = ("rise_time_s", "steady_state_error_theta_deg", "steady_state_error_phi_deg")
+        parts = [f"{k}={summary[k]:.3g}" for k in keys if isinstance(summary.get(k), float)]
+        print(
+            f"hil {scenario.name} [{summary['controller']}, {args.io}]: "
+            + ", ".join(parts)
+            + f"; jitter p99 {summary['loop_jitter_ms_p99']:.2f} ms, deadline misses "
+            f"{summary['deadline_miss_fraction']:.3%} -> {out}"
+        )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    r = sub.add_parser("rig", help="the virtual rig: the twin in real time behind a socket")
+    rsub = r.add_subparsers(dest="rig_command", metavar="ACTION", required=True)
+    s = rsub.add_parser("serve", help="serve the virtual rig on loopback (one client at a time)")
+    s.add_argument("--host", default="127.0.0.1", help="loopback address (default 127.0.0.1)")
+    s.add_argument("--port", type=int, default=5555, help="TCP port (0: any free one)")
+    s.add_argument("--port-file", default=None, help="write the port here once listening")
+    s.add_argument(
+        "--deliver",
+        choices=("frames", "tip"),
+        default="frames",
+        help="camera frames or a tip sensor",
+    )
+    s.add_argument("--no-render", action="store_true", help="no cameras, no tip: duties in only")
+    s.add_argument("--camera-rate", type=float, default=5.0, help="camera frames per second")
+    s.add_argument("--thermocouples", action="store_true", help="report K-type readings")
+    s.add_argument(
+        "--seed", type=int, default=0, help="tendon scatter seed (a reset may change it)"
+    )
+    s.add_argument("--seconds", type=float, default=None, help="stop after this rig time [s]")
+    s.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
+    s.set_defaults(func=_serve)
+
+    h = sub.add_parser("hil", help="run a closed-loop scenario in real time on a rig")
+    h.add_argument("scenario", choices=scenario_names("closed-loop"), help="closed-loop scenario")
+    h.add_argument("--io", default="virtual", help=f"backend: {', '.join(IO_KINDS)}")
+    h.add_argument("--rig", default=None, help="virtual rig HOST:PORT (default none)")
+    h.add_argument("--channels", default=None, help="nidaqmx: channel map TOML")
+    h.add_argument(
+        "--camera", default="rendered", help="rendered (the rig's), opencv:N or file:PATH"
+    )
+    h.add_argument("--sensor", choices=sensor_names(), default="camera", help="tip sensor")
+    h.add_argument("--controller", default="pi", help="controller (default pi)")
+    h.add_argument("--theta", type=float, default=None, help="step/circle: theta reference [deg]")
+    h.add_argument("--phi", type=float, default=None, help="step: phi reference [deg]")
+    h.add_argument("--file", default=None, help="waypoints CSV")
+    h.add_argument("--duration", type=float, default=None, help="run time [s]")
+    h.add_argument("--seed", type=int, default=0, help="the virtual rig's scatter seed")
+    h.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
+    h.add_argument("--out", default=None, help="run folder (default: runs/hil-<scenario>-<time>)")
+    h.add_argument("--json", action="store_true", help="print the summary as JSON")
+    h.set_defaults(func=_hil)

@@ -1,0 +1,146 @@
+"""Hardware in the loop: the same loop, controllers and tracker on a rig, in real time.
+
+:func:`run_hil` composes a real-time run: a backend (``virtual``: the rig of ``catheter-twin rig
+serve`` in another process; ``nidaqmx``: the NI-DAQmx driver with a channel map; ``replay``: a
+recorded log played at its own pace), a camera source for the tracker when the backend does not
+bring its frames, the safety guard and thermal observer, the real-time pacer (absolute deadlines),
+the fault monitor, and faults latched: any lost link, stalled rig, missing frames, stale or NaN
+temperature, over-temperature, E-stop or controller error zeroes every output, logs a last row
+and ends the run with :class:`twin.errors.FaultError` (exit code 4 on the command line).
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from twin.app.compose import build_controller
+from twin.errors import InvalidInput
+from twin.io.safety import SafetyGuard
+from twin.params import TwinParams
+from twin.run.experiment import run_experiment
+from twin.run.faults import FaultLimits, FaultMonitor
+from twin.run.pacing import RealTimePacer
+from twin.run.scenarios import Scenario
+from twin.run.sensors import make_sensor
+
+__all__ = ["IO_KINDS", "run_hil", "estop_on_signal"]
+
+IO_KINDS = ("virtual", "nidaqmx", "replay")
+
+
+@contextmanager
+def estop_on_signal(guard: SafetyGuard, signum: int = signal.SIGUSR1) -> Iterator[None]:
+    """``kill -USR1 <pid>`` latches the guard's E-stop (all outputs zero; the run ends on it)."""
+
+    def handler(sig: int, frame: Any) -> None:
+        guard.estop(f"signal {signal.Signals(sig).name}")
+
+    try:
+        previous = signal.signal(signum, handler)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signum, previous)
+
+
+def _virtual_backend(address: str | None, seed: int, params: TwinParams) -> Any:
+    from twin.io.rig_client import RigBackend
+
+    if not address:
+        raise InvalidInput(
+            "--io virtual needs --rig HOST:PORT (start one: catheter-twin rig serve)"
+        )
+    return RigBackend(address, seed=seed, length_m=params.tube.length_m)
+
+
+def run_hil(
+    scenario: Scenario,
+    params: TwinParams,
+    out_dir: Path,
+    controller: Any,
+    *,
+    io: str = "virtual",
+    rig: str | None = None,
+    sensor: str = "camera",
+    seed: int = 0,
+    backend: Any | None = None,
+    clock: Any | None = None,
+    limits: FaultLimits | None = None,
+    guard: SafetyGuard | None = None,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Run ``scenario`` in real time on a rig; returns the summary (FaultError on a fault).
+
+    Args:
+        scenario: A closed-loop scenario.
+        params: The parameters (guard limits, observer, log attributes).
+        out_dir: The run folder.
+        controller: A controller object or registry name.
+        io: ``virtual`` (needs ``rig``), ``nidaqmx`` or ``replay`` (pass ``backend``).
+        rig: ``HOST:PORT`` of the virtual rig.
+        sensor: ``camera`` (the tracker on the rig's frames) or ``truth`` (the rig's tip sensor).
+        seed: The virtual rig's scatter seed for this run.
+        backend: An already built backend (DAQ with its channel map, replay, tests).
+        clock: The pacer's clock (tests).
+        limits: Fault thresholds.
+        guard: The safety guard (default: from ``params``).
+    """
+    if io not in IO_KINDS:
+        raise InvalidInput(f"unknown --io {io!r}; expected one of {', '.join(IO_KINDS)}")
+    if not scenario.closed_loop:
+        raise InvalidInput(f"{scenario.name}: hil runs closed-loop scenarios")
+    if backend is None:
+        if io != "virtual":
+            raise InvalidInput(f"--io {io} needs its backend (a channel map or a log)")
+        backend = _virtual_backend(rig, seed, params)
+    ctrl = build_controller(controller)
+    guard = guard or SafetyGuard.from_params(params)
+    calibration = None
+    camera_rate = None
+    if sensor == "camera":
+        from twin.model.builder import compile_scene
+        from twin.vision.calibration import calibration_from_model
+
+        calibration = calibration_from_model(compile_scene(params))
+    tip_sensor = make_sensor(sensor, calibration)
+    ts = params.loop.control_period_s
+    pacer = RealTimePacer(ts, clock=clock)
+    backend.configure()  # connects now, so a rig that is not there fails before the run starts
+    info = getattr(backend, "info", {})
+    if sensor == "camera":
+        camera_rate = float(info.get("camera_rate_hz", 5.0))
+    monitor = FaultMonitor(
+        limits,
+        camera_period_s=None if camera_rate is None else 1.0 / camera_rate,
+        expects_temperatures=bool(info.get("thermocouples", False)),
+    )
+    with estop_on_signal(guard):
+        return run_experiment(
+            scenario,
+            backend,
+            params,
+            out_dir,
+            controller=ctrl,
+            sensor=tip_sensor,
+            seed=seed,
+            control_period_s=ts,
+            guard=guard,
+            progress=progress,
+            summary_extra={
+                "sensor": sensor,
+                "backend": io,
+                "rig": getattr(backend, "address", None),
+                "camera_rate_hz": camera_rate,
+                "real_time": True,
+            },
+            pacer=pacer,
+            monitor=monitor,
+            latch_faults=True,
+        )
