@@ -64,13 +64,20 @@ def _hil(args: argparse.Namespace) -> int:
         params=params,
     )
     out = Path(args.out) if args.out else default_run_dir(f"hil-{args.scenario}")
+    from twin.io.cameras import camera_source
+
+    camera = camera_source(args.camera)  # checked for every backend: a bad spec fails first
     backend = None
     if args.io == "nidaqmx":
         from twin.io.daq import DaqBackend, load_channel_map
 
         if not args.channels:
             raise InvalidInput("--io nidaqmx needs --channels MAP.toml")
-        backend = DaqBackend(load_channel_map(args.channels), camera=args.camera)
+        if camera is None and args.sensor == "camera":
+            raise InvalidInput("--io nidaqmx with the camera sensor needs --camera opencv:A,B")
+        backend = DaqBackend(load_channel_map(args.channels), camera=camera)
+    elif camera is not None:
+        raise InvalidInput("--io virtual renders its own frames: use --camera rendered")
     elif args.io == "replay":
         raise InvalidInput("--io replay: use `catheter-twin replay LOG.h5` (offline, exact)")
     try:
@@ -133,7 +140,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     h.add_argument("--rig", default=None, help="virtual rig HOST:PORT (default none)")
     h.add_argument("--channels", default=None, help="nidaqmx: channel map TOML")
     h.add_argument(
-        "--camera", default="rendered", help="rendered (the rig's), opencv:N or file:PATH"
+        "--camera",
+        default="rendered",
+        help="rendered (the rig's own), opencv:A,B (two webcams), file:PATH.mp4 or png:DIR",
     )
     h.add_argument("--sensor", choices=sensor_names(), default="camera", help="tip sensor")
     h.add_argument("--controller", default="pi", help="controller (default pi)")
