@@ -1,0 +1,273 @@
+"""Hardware in the loop against the virtual rig in a real second process (loopback only).
+
+Each fault test starts ``catheter-twin rig serve`` as its own process, runs the real-time loop in
+this one, injects the fault (SIGKILL, SIGSTOP, the rig's drill hooks, a hot limit, a raising
+controller), and checks: every duty zero within two control periods of the fault, the fault latched
+and named, the log complete up to it and readable with a last duty of zero, a non-zero exit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zmq
+
+from twin.app.hil import run_hil
+from twin.errors import FaultError
+from twin.io.rig_protocol import decode, encode
+from twin.io.safety import SafetyFlag
+from twin.params import load_params
+from twin.records.log import read_log
+from twin.run.scenarios import step_scenario
+
+PARAMS = load_params()
+TS = PARAMS.loop.control_period_s
+
+
+class Rig:
+    """A ``catheter-twin rig serve`` process."""
+
+    def __init__(self, tmp: Path, *args: str) -> None:
+        port_file = tmp / "port"
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "twin.app.cli",
+                "rig",
+                "serve",
+                "--port",
+                "0",
+                "--port-file",
+                str(port_file),
+                *args,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        t0 = time.monotonic()
+        while not (port_file.exists() and port_file.read_text().strip()):
+            if self.proc.poll() is not None or time.monotonic() - t0 > 60:
+                raise RuntimeError(f"rig did not start: {self.proc.stderr.read().decode()}")
+            time.sleep(0.05)
+        self.address = f"127.0.0.1:{int(port_file.read_text())}"
+
+    def ask(self, op: str, **fields: Any) -> dict[str, Any]:
+        """A request from a second client (drills, inspection)."""
+        sock = zmq.Context.instance().socket(zmq.REQ)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.RCVTIMEO, 2000)
+        sock.connect(f"tcp://{self.address}")
+        try:
+            sock.send(encode({"op": op, **fields}))
+            return decode(sock.recv())
+        finally:
+            sock.close(0)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=10)
+
+
+@pytest.fixture()
+def rig_factory(tmp_path):
+    rigs: list[Rig] = []
+
+    def make(*args: str) -> Rig:
+        rig = Rig(tmp_path, *args)
+        rigs.append(rig)
+        return rig
+
+    yield make
+    for rig in rigs:
+        if rig.proc.poll() is None:
+            os.kill(rig.proc.pid, signal.SIGCONT)
+        rig.stop()
+
+
+def _after(seconds: float, action) -> threading.Timer:
+    timer = threading.Timer(seconds, action)
+    timer.start()
+    return timer
+
+
+def _run_to_fault(
+    out: Path,
+    rig: Rig,
+    *,
+    controller: Any = "pi",
+    sensor: str = "truth",
+    params=PARAMS,
+    duration_s: float = 8.0,
+) -> FaultError:
+    with pytest.raises(FaultError) as info:
+        run_hil(
+            step_scenario(40.0, 30.0, duration_s=duration_s),
+            params,
+            out,
+            controller,
+            rig=rig.address,
+            sensor=sensor,
+            progress=False,
+        )
+    return info.value
+
+
+def _check_fault_log(out: Path, fault: FaultError, words: str) -> dict[str, np.ndarray]:
+    assert words in fault.reason
+    log, _ = read_log(out / "log.h5")  # readable
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and words in summary["fault"]
+    assert log["safety_flags"][-1] & SafetyFlag.FAULT
+    assert np.all(log["duty"][-1] == 0.0)  # last logged duty zero
+    t = log["t_s"]
+    assert np.all(np.diff(t) > 0)
+    # all duties zero within two control periods of the fault's detection
+    assert t[-1] - t[-2] <= 2 * TS + 0.01, (t[-2], t[-1])
+    assert fault.t_s <= t[-1] + 1e-9
+    return log
+
+
+def test_the_rig_killed_mid_run_latches_a_link_fault(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip")
+    _after(2.0, lambda: rig.proc.send_signal(signal.SIGKILL))
+    fault = _run_to_fault(tmp_path / "run", rig)
+    log = _check_fault_log(tmp_path / "run", fault, "link fault")
+    assert 1.5 < log["t_s"][-1] < 3.0
+
+
+def test_a_stalled_link_latches_and_the_rig_watchdog_zeroes_its_duties(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip")
+    _after(2.0, lambda: rig.proc.send_signal(signal.SIGSTOP))
+    fault = _run_to_fault(tmp_path / "run", rig)
+    _check_fault_log(tmp_path / "run", fault, "did not answer")
+    rig.proc.send_signal(signal.SIGCONT)
+    time.sleep(0.3)  # the rig resumes, sees no write for > 5 Ts, zeroes and latches
+    status = rig.ask("read")
+    assert "watchdog" in status["status"]["fault"]
+    time.sleep(0.1)
+    assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)
+
+
+@pytest.mark.render
+def test_frames_that_stop_arriving_latch_a_camera_fault(tmp_path, rig_factory):
+    rig = rig_factory()  # rendered cameras at 5 Hz
+    _after(3.0, lambda: rig.ask("inject", kind="frames_off"))
+    fault = _run_to_fault(tmp_path / "run", rig, sensor="camera")
+    log = _check_fault_log(tmp_path / "run", fault, "camera frames stopped")
+    last_frame_t = log["t_s"][log["frame_index"] >= 0][-1]
+    assert 0.6 <= log["t_s"][-1] - last_frame_t <= 0.6 + 2 * TS + 0.01  # 3 camera periods
+    time.sleep(0.1)
+    assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)  # rig unpowered
+
+
+@pytest.mark.parametrize(
+    ("kind", "words"), [("temperature_nan", "NaN"), ("temperature_stale", "stale")]
+)
+def test_a_bad_temperature_reading_latches_a_fault(tmp_path, rig_factory, kind, words):
+    rig = rig_factory("--deliver", "tip", "--thermocouples")
+    _after(2.0, lambda: rig.ask("inject", kind=kind))
+    fault = _run_to_fault(tmp_path / "run", rig)
+    _check_fault_log(tmp_path / "run", fault, words)
+
+
+def test_an_overheating_tendon_latches_a_fault(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip", "--thermocouples")
+    hot = PARAMS.replace(thermal={"temperature_limit_c": 32.0})
+    fault = _run_to_fault(tmp_path / "run", rig, params=hot)
+    log = _check_fault_log(tmp_path / "run", fault, "over-temperature")
+    assert np.nanmax(log["temperature_measured_c"]) >= 32.0
+
+
+def test_a_raising_controller_latches_a_fault_and_zeroes_the_rig(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip")
+
+    class Broken:
+        name = "broken"
+
+        def reset(self) -> None:
+            self.k = 0
+
+        def update(self, t_s, measurement, reference):
+            self.k += 1
+            if self.k > 60:
+                raise ZeroDivisionError("bug in the controller")
+            return np.array([0.6, 0.0, 0.6, 0.0])
+
+    fault = _run_to_fault(tmp_path / "run", rig, controller=Broken())
+    _check_fault_log(tmp_path / "run", fault, "ZeroDivisionError")
+    time.sleep(0.1)
+    assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)
+
+
+def test_hil_cli_exit_codes_for_a_fault_and_for_no_rig(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip")
+    cmd = [
+        sys.executable,
+        "-m",
+        "twin.app.cli",
+        "hil",
+        "step",
+        "--rig",
+        rig.address,
+        "--sensor",
+        "truth",
+        "--duration",
+        "6",
+        "--out",
+        str(tmp_path / "run"),
+    ]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+    time.sleep(4.0)
+    rig.proc.send_signal(signal.SIGKILL)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 4 and b"fault" in err
+    none = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twin.app.cli",
+            "hil",
+            "step",
+            "--rig",
+            "127.0.0.1:9",
+            "--out",
+            str(tmp_path / "none"),
+        ],
+        capture_output=True,
+        timeout=30,
+    )
+    assert none.returncode == 2 and b"no catheter-twin rig answers" in none.stderr
+    assert not (tmp_path / "none").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_real_time_step_through_the_cameras_meets_the_bars(tmp_path, rig_factory):
+    rig = rig_factory()
+    summary = run_hil(
+        step_scenario(),
+        PARAMS,
+        tmp_path / "run",
+        "pi",
+        rig=rig.address,
+        sensor="camera",
+        progress=False,
+    )
+    assert summary["complete"] and summary["real_time"]
+    assert summary["rise_time_s"] <= 5.0
+    assert summary["steady_state_error_theta_deg"] <= 0.3
+    assert summary["steady_state_error_phi_deg"] <= 0.2
+    assert summary["loop_jitter_ms_p99"] <= 2.0
+    assert summary["deadline_miss_fraction"] <= 0.01
