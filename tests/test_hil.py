@@ -271,3 +271,42 @@ def test_real_time_step_through_the_cameras_meets_the_bars(tmp_path, rig_factory
     assert summary["steady_state_error_phi_deg"] <= 0.2
     assert summary["loop_jitter_ms_p99"] <= 2.0
     assert summary["deadline_miss_fraction"] <= 0.01
+
+
+def test_live_set_points_steer_the_rig_and_a_quiet_source_is_flagged_stale(tmp_path, rig_factory):
+    import socket
+
+    from twin.run.references import LiveReference
+    from twin.run.scenarios import Scenario
+
+    rig = rig_factory("--deliver", "tip")
+    live = LiveReference(stale_s=0.5)
+    port = live.listen_tcp(0)
+
+    def joystick() -> None:
+        with socket.create_connection(("127.0.0.1", port)) as conn:
+            for k in range(10):  # 1 s of set-points at 10 Hz, then silence
+                conn.sendall(f'{{"theta_deg": {20 + k}, "phi_deg": 30}}\n'.encode())
+                time.sleep(0.1)
+
+    scenario = Scenario(
+        name="live", duration_s=3.0, reference_at=live.reference_at, reference_stale=live.stale
+    )
+    _after(0.5, joystick)
+    try:
+        summary = run_hil(
+            scenario,
+            PARAMS,
+            tmp_path / "run",
+            "pi",
+            rig=rig.address,
+            sensor="truth",
+            progress=False,
+        )
+    finally:
+        live.close()
+    assert summary["complete"] and live.accepted == 10
+    log, _ = read_log(tmp_path / "run" / "log.h5")
+    assert np.nanmax(log["theta_ref_deg"]) == pytest.approx(29.0)
+    stale = (log["safety_flags"] & SafetyFlag.REFERENCE_STALE) != 0
+    assert stale[-5] and not stale[np.argmax(log["theta_ref_deg"] > 25)]

@@ -52,6 +52,7 @@ LOG_COLUMNS: dict[str, tuple[int, ...]] = {
     "safety_flags": (),
     "backend_flags": (),
     "frame_index": (),
+    "loop_lateness_ms": (),
 }
 """Every dataset of ``log.h5`` and its per-row shape.
 
@@ -62,7 +63,8 @@ Per row ``k`` (the sample time ``t_s``): the true state of the twin (``current_a
 ``temperature_measured_c`` when the backend reports temperatures) and what it decided (``duty``,
 written and held until the next row; the reference ``*_ref_*``; ``safety_flags``). The radian columns
 repeat the degree ones exactly, so a replay feeds a controller the very numbers it saw;
-``frame_index`` numbers the camera frames (PNG names of ``--save-frames``), -1 between frames.
+``frame_index`` numbers the camera frames (PNG names of ``--save-frames``), -1 between frames;
+``loop_lateness_ms`` is how late the real-time loop woke for that sample (NaN off line).
 """
 
 _INT_COLUMNS = {

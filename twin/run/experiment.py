@@ -44,7 +44,7 @@ def make_drive(scenario: Scenario, params: TwinParams, controller: Any | None) -
     if scenario.reference_at is not None:
         if controller is None:
             raise InvalidInput(f"{scenario.name} is a closed-loop scenario: it needs a controller")
-        return ClosedLoopDrive(controller, scenario.reference_at)
+        return ClosedLoopDrive(controller, scenario.reference_at, scenario.reference_stale)
     if scenario.input_at is None:  # Scenario's own check makes this unreachable
         raise InvalidInput(f"scenario {scenario.name!r} has neither a reference nor an input")
     return OpenLoopDrive(scenario.input_at, scenario.input_kind, params.thermal.max_current_a)

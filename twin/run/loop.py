@@ -78,15 +78,20 @@ class ClosedLoopDrive:
         controller: any object with ``name``, ``reset()`` and ``update(t_s, measurement,
             reference) -> duty[4]``; this module never imports ``controllers``.
         reference_at: t [s] -> (theta_rad, phi_rad).
+        reference_stale: () -> True while a live reference is stale (flagged in the log).
     """
 
     needs_measurement = True
 
     def __init__(
-        self, controller: Any, reference_at: Callable[[float], tuple[float, float]]
+        self,
+        controller: Any,
+        reference_at: Callable[[float], tuple[float, float]],
+        reference_stale: Callable[[], bool] | None = None,
     ) -> None:
         self.controller = controller
         self._reference_at = reference_at
+        self.reference_stale = reference_stale
         self.name = str(getattr(controller, "name", type(controller).__name__))
 
     def reset(self) -> None:
@@ -300,14 +305,18 @@ def run_loop(
                         safe, flags = guard.apply(duty, t, seen_k, measurement_valid=valid)
                     else:
                         safe, flags = np.asarray(duty, dtype=float), 0
+                stale = getattr(drive, "reference_stale", None)
+                if stale is not None and index < n_periods and stale():
+                    flags |= SafetyFlag.REFERENCE_STALE
                 found = monitor.check(sample, flags) if monitor is not None else None
                 if found is not None:
                     fault = FaultError(found, t)
                     safe, flags = zero, flags | SafetyFlag.FAULT
                 if recorder is not None:
-                    recorder.append(
-                        _row(sample, measurement, reference, safe, flags, estimate_k, measured_k)
-                    )
+                    row = _row(sample, measurement, reference, safe, flags, estimate_k, measured_k)
+                    if pacer is not None and index > 0:
+                        row["loop_lateness_ms"] = pacer.lateness_s[-1] * 1e3
+                    recorder.append(row)
                 if on_period is not None:
                     on_period(index, sample)
                 result.last_measurement = measurement

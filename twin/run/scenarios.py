@@ -86,6 +86,7 @@ class Scenario:
         clipped_rows: Reference samples clipped to the reachable range.
         targets_m: Tip targets in the base frame [m] (a path of points), or None.
         target_windows_s: (t0, t1) of each target: when the reference asks for it.
+        reference_stale: () -> True while a live reference source is stale (held), or None.
     """
 
     name: str
@@ -103,6 +104,7 @@ class Scenario:
     clipped_rows: int = 0
     targets_m: tuple[tuple[float, float, float], ...] | None = None
     target_windows_s: tuple[tuple[float, float], ...] | None = None
+    reference_stale: Callable[[], bool] | None = None
 
     def __post_init__(self) -> None:
         if (self.reference_at is None) == (self.input_at is None):

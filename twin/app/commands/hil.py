@@ -51,18 +51,49 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _live_scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """The ``live`` scenario: set-points streamed as JSON lines (tcp:PORT or stdin)."""
+    from twin.run.references import LiveReference, parse_live_source
+    from twin.run.scenarios import Scenario
+
+    if not args.live or args.duration is None:
+        raise InvalidInput("hil live needs --live tcp:PORT|stdin and --duration S")
+    kind, port = parse_live_source(args.live)
+    live = LiveReference(stale_s=args.live_stale)
+    where = "stdin"
+    if kind == "tcp":
+        where = f"127.0.0.1:{live.listen_tcp(port)}"
+    else:
+        live.listen_stdin()
+    print(f'live: send JSON lines {{"theta_deg": .., "phi_deg": ..}} to {where}', flush=True)
+    scenario = Scenario(
+        name="live",
+        duration_s=args.duration,
+        reference_at=live.reference_at,
+        reference_stale=live.stale,
+        description=f"live set-points from {where}",
+    )
+    return scenario, live
+
+
 def _hil(args: argparse.Namespace) -> int:
     if args.io not in IO_KINDS:
         raise InvalidInput(f"unknown --io {args.io!r}; expected one of {', '.join(IO_KINDS)}")
     params = load_params(args.params)
-    scenario = make_scenario(
-        args.scenario,
-        theta_deg=args.theta,
-        phi_deg=args.phi,
-        duration_s=args.duration,
-        waypoints_path=Path(args.file) if args.file else None,
-        params=params,
-    )
+    live = None
+    if args.scenario == "live":
+        scenario, live = _live_scenario(args)
+    else:
+        if args.live:
+            raise InvalidInput("--live goes with the scenario `live`")
+        scenario = make_scenario(
+            args.scenario,
+            theta_deg=args.theta,
+            phi_deg=args.phi,
+            duration_s=args.duration,
+            waypoints_path=Path(args.file) if args.file else None,
+            params=params,
+        )
     out = Path(args.out) if args.out else default_run_dir(f"hil-{args.scenario}")
     from twin.io.cameras import camera_source
 
@@ -97,6 +128,9 @@ def _hil(args: argparse.Namespace) -> int:
             f"catheter-twin: fault: {fault.reason} (outputs zeroed; log in {out})", file=sys.stderr
         )
         return FAULT_EXIT
+    finally:
+        if live is not None:
+            live.close()
     if args.json:
         print(json.dumps(summary))
     else:
@@ -135,7 +169,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(func=_serve)
 
     h = sub.add_parser("hil", help="run a closed-loop scenario in real time on a rig")
-    h.add_argument("scenario", choices=scenario_names("closed-loop"), help="closed-loop scenario")
+    h.add_argument(
+        "scenario",
+        choices=(*scenario_names("closed-loop"), "live"),
+        help="closed-loop scenario, or live (set-points streamed with --live)",
+    )
+    h.add_argument("--live", default=None, help="live: tcp:PORT (loopback) or stdin")
+    h.add_argument(
+        "--live-stale",
+        type=float,
+        default=1.0,
+        help="live: a set-point older than this is stale [s]",
+    )
     h.add_argument("--io", default="virtual", help=f"backend: {', '.join(IO_KINDS)}")
     h.add_argument("--rig", default=None, help="virtual rig HOST:PORT (default none)")
     h.add_argument("--channels", default=None, help="nidaqmx: channel map TOML")
