@@ -44,7 +44,13 @@ def test_controllers_import_only_the_allowed_twin_modules():
 
 
 def test_importing_every_controller_module_loads_no_simulator():
-    mods = [f"controllers.{p.stem}" for p in CONTROLLERS_DIR.glob("*.py") if p.stem != "__init__"]
+    # ik.py is the one module allowed to read a MuJoCo model (mink IK; its own contract line)
+    mods = [
+        f"controllers.{p.stem}"
+        for p in CONTROLLERS_DIR.glob("*.py")
+        if p.stem not in ("__init__", "ik")
+    ]
+    mods.insert(0, "controllers")
     code = (
         "import importlib, sys\n"
         f"for m in {mods!r}: importlib.import_module(m)\n"

@@ -310,3 +310,38 @@ def test_live_set_points_steer_the_rig_and_a_quiet_source_is_flagged_stale(tmp_p
     assert np.nanmax(log["theta_ref_deg"]) == pytest.approx(29.0)
     stale = (log["safety_flags"] & SafetyFlag.REFERENCE_STALE) != 0
     assert stale[-5] and not stale[np.argmax(log["theta_ref_deg"] > 25)]
+
+
+def test_sigterm_mid_run_zeroes_the_rig_and_exits_143(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "twin.app.cli",
+            "hil",
+            "step",
+            "--rig",
+            rig.address,
+            "--sensor",
+            "truth",
+            "--duration",
+            "20",
+            "--out",
+            str(out),
+        ],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
+    time.sleep(4.0)
+    assert np.any(np.asarray(rig.ask("read")["truth"]["current_a"]) > 0)  # it is driving
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143, err
+    time.sleep(0.1)
+    assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["error"] == "terminated"
+    log, _ = read_log(out / "log.h5")
+    assert len(log["t_s"]) > 100

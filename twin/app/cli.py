@@ -53,9 +53,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TwinError as exc:
         print(f"catheter-twin: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("catheter-twin: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        from twin.run.folder import Terminated
+
+        terminated = isinstance(exc, Terminated)
+        print(f"catheter-twin: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 143 if terminated else 130
 
 
 if __name__ == "__main__":  # pragma: no cover

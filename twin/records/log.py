@@ -177,7 +177,10 @@ class RunRecorder:
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         if not self.finished:
-            reason = "interrupted" if exc_type is KeyboardInterrupt else repr(exc)
+            if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+                reason = "terminated" if exc_type.__name__ == "Terminated" else "interrupted"
+            else:
+                reason = repr(exc)
             self.abort(self.summary, reason)
 
 

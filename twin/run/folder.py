@@ -21,7 +21,12 @@ import numpy as np
 from twin.model.builder import build_scene_spec
 from twin.params import TwinParams
 
-__all__ = ["default_run_dir", "versions", "run_header", "sigterm_as_interrupt"]
+__all__ = ["default_run_dir", "versions", "run_header", "sigterm_as_interrupt", "Terminated"]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program was: it unwinds like Ctrl-C (outputs zeroed, the run
+    folder closed) and the command line exits 143 (128 + 15) instead of 130."""
 
 
 def versions() -> dict[str, str]:
@@ -48,10 +53,11 @@ def default_run_dir(name: str, root: Path = Path("runs")) -> Path:
 
 @contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM (``kill``) into KeyboardInterrupt so the run folder is closed cleanly."""
+    """Turn SIGTERM (``kill``) into :class:`Terminated` (a KeyboardInterrupt) so the run folder
+    is closed cleanly and the outputs zeroed."""
 
     def handler(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
+        raise Terminated
 
     try:
         previous = signal.signal(signal.SIGTERM, handler)
