@@ -345,3 +345,33 @@ def test_sigterm_mid_run_zeroes_the_rig_and_exits_143(tmp_path, rig_factory):
     assert summary["complete"] is False and summary["error"] == "terminated"
     log, _ = read_log(out / "log.h5")
     assert len(log["t_s"]) > 100
+
+
+def test_hil_replay_plays_a_recorded_run_in_real_time(tmp_path):
+    from twin.app.cli import main
+
+    assert (
+        main(["run", "step", "--no-render", "--duration", "2", "--out", str(tmp_path / "rec")]) == 0
+    )
+    out = tmp_path / "rt"
+    t0 = time.monotonic()
+    code = main(
+        [
+            "hil",
+            "--io",
+            "replay",
+            "--log",
+            str(tmp_path / "rec" / "log.h5"),
+            "--sensor",
+            "truth",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    assert code == 0 and time.monotonic() - t0 >= 2.0  # paced: 2 s of log take 2 s
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and summary["backend"] == "replay"
+    new, _ = read_log(out / "log.h5")
+    old, _ = read_log(tmp_path / "rec" / "log.h5")
+    assert np.array_equal(new["duty"], old["duty"])  # same controller, same measurements

@@ -76,11 +76,50 @@ def _live_scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return scenario, live
 
 
+def _hil_replay(args: argparse.Namespace) -> int:
+    """``hil --io replay --log LOG.h5``: a recorded run played back at its own pace, in real time."""
+    from twin.io.replay import ReplayBackend, load_recorded_log
+    from twin.run.scenarios import Scenario
+    from twin.run.sensors import sensor_entry
+
+    if not args.log:
+        raise InvalidInput("--io replay needs --log LOG.h5")
+    recorded = load_recorded_log(args.log)
+    backend = ReplayBackend(recorded, deliver=sensor_entry(args.sensor).needs)
+    t = recorded.data["t_s"]
+    scenario = Scenario(
+        name="replay",
+        duration_s=float(t[-1] - t[0]),
+        reference_at=backend.recorded_reference_at(),
+        description=f"real-time replay of {args.log}",
+    )
+    out = Path(args.out) if args.out else default_run_dir("hil-replay")
+    try:
+        summary = run_hil(
+            scenario,
+            recorded.params,
+            out,
+            args.controller,
+            io="replay",
+            sensor=args.sensor,
+            backend=backend,
+        )
+    except FaultError as fault:
+        print(f"catheter-twin: fault: {fault.reason} (log in {out})", file=sys.stderr)
+        return FAULT_EXIT
+    print(json.dumps(summary) if args.json else f"hil replay of {args.log} -> {out}")
+    return 0
+
+
 def _hil(args: argparse.Namespace) -> int:
     if args.io not in IO_KINDS:
         raise InvalidInput(f"unknown --io {args.io!r}; expected one of {', '.join(IO_KINDS)}")
     params = load_params(args.params)
     live = None
+    if args.io == "replay":
+        return _hil_replay(args)
+    if args.scenario is None:
+        raise InvalidInput("hil needs a SCENARIO (or --io replay --log LOG.h5)")
     if args.scenario == "live":
         scenario, live = _live_scenario(args)
     else:
@@ -109,8 +148,6 @@ def _hil(args: argparse.Namespace) -> int:
         backend = DaqBackend(load_channel_map(args.channels), camera=camera)
     elif camera is not None:
         raise InvalidInput("--io virtual renders its own frames: use --camera rendered")
-    elif args.io == "replay":
-        raise InvalidInput("--io replay: use `catheter-twin replay LOG.h5` (offline, exact)")
     try:
         summary = run_hil(
             scenario,
@@ -171,9 +208,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     h = sub.add_parser("hil", help="run a closed-loop scenario in real time on a rig")
     h.add_argument(
         "scenario",
+        nargs="?",
         choices=(*scenario_names("closed-loop"), "live"),
-        help="closed-loop scenario, or live (set-points streamed with --live)",
+        help="closed-loop scenario, or live (set-points streamed with --live); none with "
+        "--io replay",
     )
+    h.add_argument("--log", default=None, help="--io replay: the recorded log.h5")
     h.add_argument("--live", default=None, help="live: tcp:PORT (loopback) or stdin")
     h.add_argument(
         "--live-stale",
