@@ -124,7 +124,9 @@ def _run_to_fault(
     return info.value
 
 
-def _check_fault_log(out: Path, fault: FaultError, words: str) -> dict[str, np.ndarray]:
+def _check_fault_log(
+    out: Path, fault: FaultError, words: str, detect_periods: float = 2.0
+) -> dict[str, np.ndarray]:
     assert words in fault.reason
     log, _ = read_log(out / "log.h5")  # readable
     summary = json.loads((out / "summary.json").read_text())
@@ -133,8 +135,8 @@ def _check_fault_log(out: Path, fault: FaultError, words: str) -> dict[str, np.n
     assert np.all(log["duty"][-1] == 0.0)  # last logged duty zero
     t = log["t_s"]
     assert np.all(np.diff(t) > 0)
-    # all duties zero within two control periods of the fault's detection
-    assert t[-1] - t[-2] <= 2 * TS + 0.01, (t[-2], t[-1])
+    # all duties zero within two control periods (a lost link: within the 5 Ts link timeout)
+    assert t[-1] - t[-2] <= detect_periods * TS + 0.01, (t[-2], t[-1])
     assert fault.t_s <= t[-1] + 1e-9
     return log
 
@@ -143,7 +145,7 @@ def test_the_rig_killed_mid_run_latches_a_link_fault(tmp_path, rig_factory):
     rig = rig_factory("--deliver", "tip")
     _after(2.0, lambda: rig.proc.send_signal(signal.SIGKILL))
     fault = _run_to_fault(tmp_path / "run", rig)
-    log = _check_fault_log(tmp_path / "run", fault, "link fault")
+    log = _check_fault_log(tmp_path / "run", fault, "link fault", detect_periods=7)
     assert 1.5 < log["t_s"][-1] < 3.0
 
 
@@ -151,7 +153,7 @@ def test_a_stalled_link_latches_and_the_rig_watchdog_zeroes_its_duties(tmp_path,
     rig = rig_factory("--deliver", "tip")
     _after(2.0, lambda: rig.proc.send_signal(signal.SIGSTOP))
     fault = _run_to_fault(tmp_path / "run", rig)
-    _check_fault_log(tmp_path / "run", fault, "did not answer")
+    _check_fault_log(tmp_path / "run", fault, "did not answer", detect_periods=7)
     rig.proc.send_signal(signal.SIGCONT)
     time.sleep(0.3)  # the rig resumes, sees no write for > 5 Ts, zeroes and latches
     status = rig.ask("read")

@@ -3,7 +3,7 @@
 It is what the loop would use for any remote rig: ``configure()`` connects, checks the protocol
 version and resets the rig to a fresh catheter; ``write()`` sends the duties; ``read()`` asks for the
 newest sample (new camera frames only, temperatures when the rig has thermocouples). Every request
-must be answered within ``timeout_s`` (default two control periods): a dead or stalled rig raises
+must be answered within ``timeout_s`` (default five control periods): a dead or stalled rig raises
 :class:`twin.errors.LinkError`, which the loop latches as a fault with every output zeroed. Sample
 times are the loop's own clock since activation, as on hardware; the rig's time goes to the log
 only through the truth it reports.
@@ -23,7 +23,11 @@ from twin.io.protocol import BaseBackend, Sample
 from twin.io.rig_protocol import decode, encode, parse_address, unpack_image
 from twin.measurement import TipMeasurement
 
-__all__ = ["RigBackend", "CONNECT_TIMEOUT_S"]
+__all__ = ["RigBackend", "CONNECT_TIMEOUT_S", "LINK_TIMEOUT_PERIODS"]
+
+LINK_TIMEOUT_PERIODS = 5
+"""A request unanswered for this many control periods is a lost link (the rig's watchdog zeroes
+its duties after the same silence)."""
 
 CONNECT_TIMEOUT_S = 3.0
 """How long ``configure()`` waits for the rig's hello (a rig that is not there: a clear error)."""
@@ -35,7 +39,9 @@ class RigBackend(BaseBackend):
     Args:
         address: ``HOST:PORT`` of the rig (loopback).
         seed: Seed of the fresh catheter the rig starts each run with.
-        timeout_s: Longest wait for any answer during a run [s] (default: 2 Ts once connected).
+        timeout_s: Longest wait for any answer during a run [s] (default: 5 Ts once connected,
+            the rig watchdog's own limit: a frame-carrying answer takes 4-12 ms on a quiet
+            2-core machine and more under load, docs/decisions.md).
         clock: The loop's clock (sample times are seconds since :meth:`activate`).
         length_m: Tube length [m], to turn a tip the rig reports into (theta, phi).
 
@@ -110,7 +116,7 @@ class RigBackend(BaseBackend):
             self._close()
             raise InvalidInput(f"no catheter-twin rig answers at {self.address} ({exc})") from None
         self.request("reset", seed=self.seed)
-        self._set_timeout(self.timeout_s or 2.0 * self.control_period_s)
+        self._set_timeout(self.timeout_s or LINK_TIMEOUT_PERIODS * self.control_period_s)
         self._frame_index = -1
 
     def _activate(self) -> None:

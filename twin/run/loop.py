@@ -279,6 +279,7 @@ def run_loop(
         if pacer is not None:
             pacer.start()
         t = 0.0
+        sampled_at = time.perf_counter()
         try:
             sample = backend.read()
             for index in tqdm(
@@ -292,6 +293,7 @@ def run_loop(
                 estimate_k = observer.temperature_k
                 seen_k = estimate_k if measured_k is None else measured_k
                 t = sample.t_s
+                sampled_at = time.perf_counter()
                 reference = drive.reference_at(t)
                 if index == n_periods:  # the final sample: the shutdown writes zero
                     safe, flags = zero, 0
@@ -335,14 +337,10 @@ def run_loop(
             where = "link" if isinstance(exc, LinkError | TwinError) else "controller or loop"
             fault = FaultError(f"{where} fault: {type(exc).__name__}: {exc}", t)
             fault.__cause__ = exc
+            fault.t_s = t + (time.perf_counter() - sampled_at)  # when it was detected
             if recorder is not None:  # the last row: zero duty, the FAULT flag
-                later = result.t_end_s == t and result.last_measurement is not None
                 recorder.append(
-                    {
-                        "t_s": t + (pacer.period_s if (pacer is not None and later) else 0.0),
-                        "duty": zero,
-                        "safety_flags": int(SafetyFlag.FAULT),
-                    }
+                    {"t_s": fault.t_s, "duty": zero, "safety_flags": int(SafetyFlag.FAULT)}
                 )
         result.wall_s = time.perf_counter() - wall0
     result.fault = fault
