@@ -256,6 +256,7 @@ def test_hil_cli_exit_codes_for_a_fault_and_for_no_rig(tmp_path, rig_factory):
 
 @pytest.mark.slow
 @pytest.mark.render
+@pytest.mark.realtime
 def test_real_time_step_through_the_cameras_meets_the_bars(tmp_path, rig_factory):
     rig = rig_factory()
     summary = run_hil(
@@ -267,6 +268,19 @@ def test_real_time_step_through_the_cameras_meets_the_bars(tmp_path, rig_factory
         sensor="camera",
         progress=False,
     )
+    keys = (
+        "rise_time_s",
+        "steady_state_error_theta_deg",
+        "steady_state_error_phi_deg",
+        "loop_jitter_ms_p99",
+        "loop_jitter_ms_max",
+        "deadline_miss_fraction",
+        "skipped_periods",
+        "rig_overruns",
+        "scheduler",
+        "max_temperature_c",
+    )
+    print({k: summary.get(k) for k in keys})
     assert summary["complete"] and summary["real_time"]
     assert summary["rise_time_s"] <= 5.0
     assert summary["steady_state_error_theta_deg"] <= 0.3

@@ -11,6 +11,7 @@ and ends the run with :class:`twin.errors.FaultError` (exit code 4 on the comman
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -27,7 +28,10 @@ from twin.run.pacing import RealTimePacer
 from twin.run.scenarios import Scenario
 from twin.run.sensors import make_sensor
 
-__all__ = ["IO_KINDS", "run_hil", "estop_on_signal"]
+__all__ = ["IO_KINDS", "run_hil", "estop_on_signal", "real_time_priority"]
+
+REAL_TIME_PRIORITY = 10
+"""SCHED_FIFO priority of the loop process where the OS allows it (xPC Target was hard real time)."""
 
 IO_KINDS = ("virtual", "nidaqmx", "replay")
 
@@ -48,6 +52,27 @@ def estop_on_signal(guard: SafetyGuard, signum: int = signal.SIGUSR1) -> Iterato
         yield
     finally:
         signal.signal(signum, previous)
+
+
+@contextmanager
+def real_time_priority(priority: int = REAL_TIME_PRIORITY) -> Iterator[str]:
+    """Run the loop under ``SCHED_FIFO`` where permitted (root or CAP_SYS_NICE on Linux), else as
+    it is; yields the scheduler in use, which goes into summary.json. The loop sleeps most of
+    each period, so a real-time priority costs other processes little and removes most of the
+    wake-up latency (docs/decisions.md)."""
+    if not hasattr(os, "sched_setscheduler"):
+        yield "default (no sched_setscheduler)"
+        return
+    try:
+        previous = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        yield f"default ({type(exc).__name__})"
+        return
+    try:
+        yield f"SCHED_FIFO {priority}"
+    finally:
+        os.sched_setscheduler(0, previous[0], previous[1])
 
 
 def _virtual_backend(address: str | None, seed: int, params: TwinParams) -> Any:
@@ -121,8 +146,9 @@ def run_hil(
         camera_period_s=None if camera_rate is None else 1.0 / camera_rate,
         expects_temperatures=bool(info.get("thermocouples", False)),
     )
-    with estop_on_signal(guard):
-        return run_experiment(
+    with estop_on_signal(guard), real_time_priority() as priority:
+        summary_priority = {"scheduler": priority}
+        summary = run_experiment(
             scenario,
             backend,
             params,
@@ -139,8 +165,17 @@ def run_hil(
                 "rig": getattr(backend, "address", None),
                 "camera_rate_hz": camera_rate,
                 "real_time": True,
+                **summary_priority,
             },
             pacer=pacer,
             monitor=monitor,
             latch_faults=True,
         )
+    status = getattr(backend, "status", {})
+    if status:  # the virtual rig's own account: did it keep real time?
+        summary["rig_overruns"] = int(status.get("overruns", 0))
+        summary["rig_watchdog_trips"] = int(status.get("watchdog_trips", 0))
+        from twin.records.log import write_summary
+
+        write_summary(out_dir, summary)
+    return summary

@@ -11,6 +11,7 @@ arrives within five control periods, as a rig's power stage should. It listens o
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from typing import Any
@@ -181,6 +182,10 @@ class VirtualRig:
             except zmq.ZMQError as exc:
                 raise InvalidInput(f"cannot listen on {self.host}:{self.port}: {exc}") from None
         if self.deliver == "frames":
+            # Mesa's software rasteriser spreads a render over every core; on a rig sharing its
+            # machine with the loop that delays the loop's wake-ups (docs/decisions.md), so the
+            # rig's renderer gets one thread unless the user chose otherwise.
+            os.environ.setdefault("LP_NUM_THREADS", "1")
             self._cameras = _CameraThread(self.twin.model, self.camera_rate_hz, self.seed)
         return self.port
 

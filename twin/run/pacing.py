@@ -26,7 +26,9 @@ class RealTimePacer:
     Args:
         period_s: The control period Ts [s].
         clock: The clock (default :class:`MonotonicClock`).
-        spin_s: How long before a deadline the sleep ends and the spin begins [s].
+        spin_s: How long before a deadline the sleep ends and the spin begins [s]. 2 ms: on the
+            2-core machine a sleep woke up to 2.7 ms late while the rig rendered (0.8 ms of spin
+            gave p99 lateness 1.9-2.4 ms; docs/decisions.md).
 
     Attributes:
         lateness_s: Wake-up time minus deadline of every period [s] (>= 0).
@@ -38,7 +40,7 @@ class RealTimePacer:
         self,
         period_s: float,
         clock: Clock | None = None,
-        spin_s: float = 0.0008,
+        spin_s: float = 0.002,
         miss_tolerance_s: float = 0.002,
     ) -> None:
         if not (math.isfinite(period_s) and period_s > 0):
