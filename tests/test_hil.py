@@ -391,3 +391,35 @@ def test_hil_replay_plays_a_recorded_run_in_real_time(tmp_path):
     new, _ = read_log(out / "log.h5")
     old, _ = read_log(tmp_path / "rec" / "log.h5")
     assert np.array_equal(new["duty"], old["duty"])  # same controller, same measurements
+
+
+def test_sigusr1_latches_the_estop_and_ends_the_run_with_a_fault(tmp_path, rig_factory):
+    rig = rig_factory("--deliver", "tip")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "twin.app.cli",
+            "hil",
+            "step",
+            "--rig",
+            rig.address,
+            "--sensor",
+            "truth",
+            "--duration",
+            "20",
+            "--out",
+            str(out),
+        ],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGUSR1)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 4 and b"E-stop" in err
+    log, _ = read_log(out / "log.h5")
+    assert log["safety_flags"][-1] & SafetyFlag.ESTOP and np.all(log["duty"][-1] == 0)
+    time.sleep(0.1)
+    assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)
