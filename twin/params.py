@@ -518,6 +518,10 @@ def load_params(path: str | Path | None = None) -> TwinParams:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InvalidParameter(f"cannot read parameter file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError:
+        raise InvalidParameter(
+            f"{path}: not a UTF-8 text file (TOML parameters expected)"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -21,7 +21,7 @@ import numpy as np
 
 from twin.errors import InvalidInput
 
-__all__ = ["LOG_COLUMNS", "RunRecorder", "check_writable", "read_log", "write_summary"]
+__all__ = ["LOG_COLUMNS", "RunRecorder", "check_writable", "jsonable", "read_log", "write_summary"]
 
 LOG_COLUMNS: dict[str, tuple[int, ...]] = {
     "t_s": (),
@@ -182,6 +182,11 @@ class RunRecorder:
             else:
                 reason = repr(exc)
             self.abort(self.summary, reason)
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy types made plain and NaN/inf made None (valid JSON, as summary.json)."""
+    return _jsonable(value)
 
 
 def _jsonable(value: Any) -> Any:

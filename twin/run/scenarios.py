@@ -335,7 +335,9 @@ def waypoints_scenario(path: Path, duration_s: float | None = None) -> Scenario:
     """Linear interpolation between waypoint rows (a joystick or planner recording)."""
     t, theta_deg, phi_deg, clipped = read_waypoints_csv(path)
     duration = float(t[-1]) if duration_s is None else duration_s
-    th, ph = np.radians(theta_deg), np.radians(phi_deg)
+    # phi between rows takes the short way round (170 -> -170 deg passes 180, not 0)
+    phi_unwrapped = np.degrees(np.unwrap(np.radians(phi_deg)))
+    th, ph = np.radians(theta_deg), np.radians(phi_unwrapped)
 
     def ref(x: float) -> tuple[float, float]:
         return float(np.interp(x, t, th)), math.remainder(float(np.interp(x, t, ph)), 2 * math.pi)

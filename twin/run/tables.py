@@ -100,11 +100,18 @@ def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """
 
     def check(values: list[float]) -> str | None:
+        if values[0] < 0:
+            return f"time {values[0]} s is negative (tables start at t = 0)"
         if any(not 0.0 <= v <= 1.0 for v in values[1:]):
             return f"duties must be in [0, 1], got {values[1:]}"
         return None
 
     table = read_time_table(path, ["t_s", *TENDON_NAMES], "input", check)
+    if table[0, 0] != 0.0:
+        raise InvalidInput(
+            f"{path}:2: the first row is at t = {table[0, 0]} s; a duty table starts at t = 0 "
+            "(add a row 0, 0, 0, 0, 0 for an idle start)"
+        )
     return table[:, 0], table[:, 1:]
 
 
@@ -112,7 +119,8 @@ def read_waypoints_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     """Rows ``t_s, theta_deg, phi_deg`` -> (t, theta_deg, phi_deg, rows clipped to 90 deg).
 
     A negative theta is rejected (see :func:`read_time_table` for the other checks); theta above the
-    reachable 90 deg is clipped and counted (the summary reports it).
+    reachable 90 deg is clipped and counted (the summary reports it as ``reference_clipped_rows``;
+    ``--theta`` above 90 deg is refused instead, since a single set-point out of reach is a typo).
     """
 
     def check(values: list[float]) -> str | None:

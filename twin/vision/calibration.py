@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -284,8 +285,19 @@ class RigCalibration:
 
 
 def save_calibration(calib: RigCalibration, path: str | Path) -> None:
-    """Write ``calib`` as JSON."""
-    Path(path).write_text(json.dumps(calib.to_dict(), indent=2) + "\n", encoding="utf-8")
+    """Write ``calib`` as JSON (a temporary file, then a rename: never half a file).
+
+    Raises:
+        InvalidInput: the file cannot be written there (the folder is missing or read-only).
+    """
+    out = Path(path)
+    tmp = out.with_name(f".{out.name}.tmp")
+    try:
+        tmp.write_text(json.dumps(calib.to_dict(), indent=2) + "\n", encoding="utf-8")
+        os.replace(tmp, out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise InvalidInput(f"cannot write calibration {out}: {exc.strerror}") from None
 
 
 def load_calibration(path: str | Path) -> RigCalibration:

@@ -13,13 +13,20 @@ import pkgutil
 import sys
 
 import twin.app.benchmarks
+from twin.errors import InvalidInput
 
 __all__ = ["register", "collect"]
 
 
 def collect(quick: bool, only: list[str] | None = None) -> dict[str, object]:
     results: dict[str, object] = {}
-    for info in sorted(pkgutil.iter_modules(twin.app.benchmarks.__path__), key=lambda i: i.name):
+    modules = sorted(pkgutil.iter_modules(twin.app.benchmarks.__path__), key=lambda i: i.name)
+    unknown = sorted(set(only or ()) - {i.name for i in modules})
+    if unknown:
+        raise InvalidInput(
+            f"--only {' '.join(unknown)}: no such benchmark; expected {', '.join(i.name for i in modules)}"
+        )
+    for info in modules:
         if only and info.name not in only:
             continue
         module = importlib.import_module(f"twin.app.benchmarks.{info.name}")

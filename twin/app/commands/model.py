@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import warnings
 from pathlib import Path
 
 import mujoco
 
-from twin.errors import PhysicsError
+from twin.errors import InvalidInput, PhysicsError
 from twin.model.builder import MODEL_DIR, compile_scene, write_model_files
 from twin.model.physics import step
 from twin.params import load_params
@@ -42,12 +43,25 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+        raise InvalidInput(f"--seconds {args.seconds!r}: allowed (0, 3600] s")
     scene = Path(args.scene) if args.scene else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model = compile_scene(load_params()) if scene is None else compile_scene(path=scene)
     data = mujoco.MjData(model)
     problems = [str(w.message) for w in caught]
+    missing = [
+        f"{kind} {name!r}"
+        for kind, obj, names in (
+            ("tendon", mujoco.mjtObj.mjOBJ_TENDON, ("xz+", "xz-", "yz+", "yz-")),
+            ("site", mujoco.mjtObj.mjOBJ_SITE, ("base", "tip")),
+        )
+        for name in names
+        if mujoco.mj_name2id(model, obj, name) < 0
+    ]
+    if missing:
+        problems.append(f"not a catheter scene: no {', '.join(missing)}")
     try:
         step(model, data, int(round(args.seconds / model.opt.timestep)))
     except PhysicsError as exc:

@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from twin.app import targeting  # noqa: F401  (registers the ablation-path scenario)
+from twin.app.checks import check_duration, check_seed
 from twin.app.compose import DEFAULT_CAMERA_RATE_HZ, replay_run, run_on_twin
 from twin.errors import InvalidInput
 from twin.params import load_params
-from twin.records.log import check_writable
+from twin.records.log import check_writable, jsonable
 from twin.run.folder import default_run_dir
 from twin.run.scenarios import SCENARIOS, make_scenario, scenario_entry
 from twin.run.sensors import sensor_names
@@ -67,6 +68,24 @@ def _print_closed_loop(name: str, summary: dict[str, Any], out: Path) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     entry = scenario_entry(args.scenario)
+    check_seed(args.seed)
+    check_duration(args.duration)
+    if entry.kind != "closed-loop":
+        unused = [
+            f
+            for f, v in (
+                ("--controller", args.controller),
+                ("--sensor", args.sensor),
+                ("--camera-rate", args.camera_rate),
+            )
+            if v is not None
+        ]
+        if args.realism or args.save_frames:
+            unused += ["--realism"] * args.realism + ["--save-frames"] * args.save_frames
+        if unused:
+            raise InvalidInput(
+                f"{args.scenario} is {entry.kind}: it does not use {', '.join(unused)}"
+            )
     params = load_params(args.params)
     out = Path(args.out) if args.out else default_run_dir(args.scenario)
     if entry.kind == "check":
@@ -74,7 +93,7 @@ def _run(args: argparse.Namespace) -> int:
             raise InvalidInput(f"{args.scenario}: no check")
         check_writable(out)
         summary = entry.check(params, out)
-        print(json.dumps(summary)) if args.json else _print_arc(summary, out)
+        print(json.dumps(jsonable(summary))) if args.json else _print_arc(summary, out)
         return 0
     if args.no_scatter:
         params = params.replace(loop={"scatter": False})
@@ -94,9 +113,9 @@ def _run(args: argparse.Namespace) -> int:
             scenario,
             params,
             out,
-            args.controller,
-            sensor="truth" if args.no_render else args.sensor,
-            camera_rate_hz=args.camera_rate,
+            args.controller or "pi",
+            sensor="truth" if args.no_render else (args.sensor or "camera"),
+            camera_rate_hz=args.camera_rate or DEFAULT_CAMERA_RATE_HZ,
             realism=args.realism,
             save_frames=args.save_frames,
             seed=args.seed,
@@ -104,7 +123,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         summary = run_on_twin(scenario, params, out, None, sensor=None, seed=args.seed)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(jsonable(summary)))
     elif scenario.closed_loop:
         _print_closed_loop(scenario.name, summary, out)
     else:
@@ -116,7 +135,7 @@ def _replay(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_run_dir("replay")
     summary = replay_run(Path(args.log), out, controller=args.controller, sensor=args.sensor)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(jsonable(summary)))
     else:
         same = "identical to" if summary["duty_identical"] else "differs from"
         print(
@@ -162,12 +181,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="render nothing (closed loop: same as --sensor truth; open loop never renders)",
     )
-    p.add_argument("--controller", default="pi", help="closed loop: pi, pid, pid-thesis, off")
     p.add_argument(
-        "--sensor", choices=sensor_names(), default="camera", help="closed loop: tip sensor"
+        "--controller", default=None, help="closed loop: pi (default), pid, pid-thesis, off"
     )
     p.add_argument(
-        "--camera-rate", type=float, default=DEFAULT_CAMERA_RATE_HZ, help="camera frames per second"
+        "--sensor", choices=sensor_names(), default=None, help="closed loop: tip sensor (camera)"
+    )
+    p.add_argument(
+        "--camera-rate",
+        type=float,
+        default=None,
+        help=f"closed loop: camera frames per second (default {DEFAULT_CAMERA_RATE_HZ:g})",
     )
     p.add_argument("--realism", action="store_true", help="webcam noise, blur and gain")
     p.add_argument(

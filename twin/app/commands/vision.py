@@ -55,6 +55,8 @@ def _calibrate(args: argparse.Namespace) -> int:
         args.board_images = args.board_images or str(out)
     if not args.out:
         raise InvalidInput("calibrate: --out CALIB.json is required")
+    if args.board_images and args.from_model is not None and not args.render_boards:
+        raise InvalidInput("calibrate: give --from-model or --board-images, not both")
     if args.board_images:
         calib = calibrate_from_board_dir(args.board_images)
     elif args.from_model is not None:
