@@ -12,6 +12,7 @@ import os
 import fake_nidaqmx
 import numpy as np
 import pytest
+from step_clock import StepClock
 
 from twin.errors import HardwareError, InvalidInput
 from twin.io.daq import MIN_COUNTER_DUTY, DaqBackend, load_channel_map, parse_channel_map
@@ -22,19 +23,6 @@ PCI_6024E = {
     "software_pwm_hz": 50.0,
     "pwm": {"xz+": "ctr0", "xz-": "ctr1", "yz+": "port0/line0", "yz-": "port0/line1"},
 }
-
-
-class StepClock:
-    """A clock that moves only when told (sleeps advance it): no test sleeps."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, seconds: float) -> None:
-        self.t += max(seconds, 0.0)
 
 
 def _backend(data=PCI_6024E, **kwargs):

@@ -96,6 +96,29 @@ def rig_factory(tmp_path):
         rig.stop()
 
 
+def _hil_process(rig: Rig, out: Path, duration_s: float = 20.0) -> subprocess.Popen:
+    """``catheter-twin hil step`` on ``rig`` in its own process (signals go to it, not to pytest)."""
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "twin.app.cli",
+            "hil",
+            "step",
+            "--rig",
+            rig.address,
+            "--sensor",
+            "truth",
+            "--duration",
+            str(duration_s),
+            "--out",
+            str(out),
+        ],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
+
+
 def _after(seconds: float, action) -> threading.Timer:
     timer = threading.Timer(seconds, action)
     timer.start()
@@ -331,25 +354,7 @@ def test_live_set_points_steer_the_rig_and_a_quiet_source_is_flagged_stale(tmp_p
 def test_sigterm_mid_run_zeroes_the_rig_and_exits_143(tmp_path, rig_factory):
     rig = rig_factory("--deliver", "tip")
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "twin.app.cli",
-            "hil",
-            "step",
-            "--rig",
-            rig.address,
-            "--sensor",
-            "truth",
-            "--duration",
-            "20",
-            "--out",
-            str(out),
-        ],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-    )
+    proc = _hil_process(rig, out)
     time.sleep(4.0)
     assert np.any(np.asarray(rig.ask("read")["truth"]["current_a"]) > 0)  # it is driving
     proc.send_signal(signal.SIGTERM)
@@ -396,25 +401,7 @@ def test_hil_replay_plays_a_recorded_run_in_real_time(tmp_path):
 def test_sigusr1_latches_the_estop_and_ends_the_run_with_a_fault(tmp_path, rig_factory):
     rig = rig_factory("--deliver", "tip")
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "twin.app.cli",
-            "hil",
-            "step",
-            "--rig",
-            rig.address,
-            "--sensor",
-            "truth",
-            "--duration",
-            "20",
-            "--out",
-            str(out),
-        ],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-    )
+    proc = _hil_process(rig, out)
     time.sleep(4.0)
     proc.send_signal(signal.SIGUSR1)
     _, err = proc.communicate(timeout=30)

@@ -8,21 +8,11 @@ import socket
 import time
 
 import pytest
+from step_clock import StepClock
 
 from twin.errors import InvalidInput
 from twin.run.pacing import RealTimePacer
 from twin.run.references import LiveReference, parse_live_source
-
-
-class StepClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep(self, seconds: float) -> None:
-        self.t += max(seconds, 0.0)
 
 
 def test_valid_lines_set_the_reference_and_bad_ones_are_counted():

@@ -24,6 +24,7 @@ from twin.io.safety import SafetyGuard
 from twin.params import TwinParams
 from twin.run.experiment import run_experiment
 from twin.run.faults import FaultLimits, FaultMonitor
+from twin.run.folder import handling_signal
 from twin.run.pacing import RealTimePacer
 from twin.run.scenarios import Scenario
 from twin.run.sensors import make_sensor
@@ -36,22 +37,13 @@ REAL_TIME_PRIORITY = 10
 IO_KINDS = ("virtual", "nidaqmx", "replay")
 
 
-@contextmanager
-def estop_on_signal(guard: SafetyGuard, signum: int = signal.SIGUSR1) -> Iterator[None]:
+def estop_on_signal(guard: SafetyGuard, signum: int = signal.SIGUSR1) -> Any:
     """``kill -USR1 <pid>`` latches the guard's E-stop (all outputs zero; the run ends on it)."""
 
     def handler(sig: int, frame: Any) -> None:
         guard.estop(f"signal {signal.Signals(sig).name}")
 
-    try:
-        previous = signal.signal(signum, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signum, previous)
+    return handling_signal(signum, handler)
 
 
 @contextmanager

@@ -337,26 +337,23 @@ class DaqBackend(BaseBackend):
                 tc = cm.thermocouples
                 task = daqmx.Task()
                 kind = getattr(consts.ThermocoupleType, tc.type)
+                cjc: dict[str, Any] = (
+                    {"cjc_source": consts.CJCSource.BUILT_IN}
+                    if tc.cjc == "built-in"
+                    else {
+                        "cjc_source": consts.CJCSource.CONSTANT_USER_VALUE,
+                        "cjc_val": float(tc.cjc),
+                    }
+                )
                 for ai in tc.channels:
-                    if tc.cjc == "built-in":
-                        task.ai_channels.add_ai_thrmcpl_chan(
-                            cm.physical(ai),
-                            min_val=0.0,
-                            max_val=150.0,
-                            units=consts.TemperatureUnits.DEG_C,
-                            thermocouple_type=kind,
-                            cjc_source=consts.CJCSource.BUILT_IN,
-                        )
-                    else:
-                        task.ai_channels.add_ai_thrmcpl_chan(
-                            cm.physical(ai),
-                            min_val=0.0,
-                            max_val=150.0,
-                            units=consts.TemperatureUnits.DEG_C,
-                            thermocouple_type=kind,
-                            cjc_source=consts.CJCSource.CONSTANT_USER_VALUE,
-                            cjc_val=float(tc.cjc),
-                        )
+                    task.ai_channels.add_ai_thrmcpl_chan(
+                        cm.physical(ai),
+                        min_val=0.0,
+                        max_val=150.0,
+                        units=consts.TemperatureUnits.DEG_C,
+                        thermocouple_type=kind,
+                        **cjc,
+                    )
                 self._thermo_task = task
         except HardwareError:
             raise

@@ -21,7 +21,14 @@ import numpy as np
 from twin.model.builder import build_scene_spec
 from twin.params import TwinParams
 
-__all__ = ["default_run_dir", "versions", "run_header", "sigterm_as_interrupt", "Terminated"]
+__all__ = [
+    "default_run_dir",
+    "versions",
+    "run_header",
+    "sigterm_as_interrupt",
+    "handling_signal",
+    "Terminated",
+]
 
 
 class Terminated(KeyboardInterrupt):
@@ -52,22 +59,28 @@ def default_run_dir(name: str, root: Path = Path("runs")) -> Path:
 
 
 @contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM (``kill``) into :class:`Terminated` (a KeyboardInterrupt) so the run folder
-    is closed cleanly and the outputs zeroed."""
-
-    def handler(signum: int, frame: Any) -> None:
-        raise Terminated
-
+def handling_signal(signum: int, handler: Any) -> Iterator[None]:
+    """``handler`` for ``signum`` inside the block, the previous one after (no-op off the main
+    thread, where Python cannot install handlers)."""
     try:
-        previous = signal.signal(signal.SIGTERM, handler)
+        previous = signal.signal(signum, handler)
     except ValueError:  # not the main thread
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signum, previous)
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+def sigterm_as_interrupt() -> Any:
+    """Turn SIGTERM (``kill``) into :class:`Terminated` (a KeyboardInterrupt) so the run folder
+    is closed cleanly and the outputs zeroed."""
+    return handling_signal(signal.SIGTERM, _raise_terminated)
 
 
 def run_header(
