@@ -155,3 +155,60 @@ def test_open_loop_duty_table_passes_the_safety_guard(tmp_path):
     assert np.all(log["duty"][1:50, 1] == 0.0) and np.all(log["duty"][1:50, 0] == 0.8)
     assert np.all(log["safety_flags"][1:50] & 4)
     assert summary["safety_events"]["events"]
+
+
+def test_log_datasets_carry_units_columns_and_flag_bits(tmp_path):
+    from twin.records.log import COLUMN_META
+
+    csv = write_csv(tmp_path / "in.csv", ["0,0.5,0,0,0", "0.5,0,0,0,0"])
+    run_on_twin(
+        make_scenario("open-loop", input_path=csv),
+        TwinParams(),
+        tmp_path / "run",
+        neurons=small_material(),
+    )
+    import h5py
+
+    with h5py.File(tmp_path / "run" / "log.h5", "r") as f:
+        assert set(COLUMN_META) == set(LOG_COLUMNS)
+        for name in LOG_COLUMNS:
+            assert f[name].attrs["unit"], name
+        assert f["strain"].attrs["unit"] == "1 (fraction)"
+        assert f["duty"].attrs["columns"] == "xz+, xz-, yz+, yz-"
+        bits = json.loads(f["safety_flags"].attrs["bits"])
+        assert bits["OVER_TEMP_XZP"] == 256 and bits["FAULT"] == 4096
+        assert bool(f.attrs["complete"]) is True
+        assert "mujoco" in json.loads(f.attrs["versions_json"])
+
+
+def test_an_interrupted_closed_loop_run_keeps_its_plots_and_partial_metrics(tmp_path):
+    from twin.run.scenarios import step_scenario
+
+    class Interrupting:
+        name = "interrupting"
+
+        def reset(self) -> None:
+            self.k = 0
+
+        def update(self, t_s, measurement, reference):
+            self.k += 1
+            if self.k == 100:
+                raise KeyboardInterrupt
+            return np.array([0.5, 0.0, 0.0, 0.0])
+
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        run_on_twin(
+            step_scenario(duration_s=10.0),
+            TwinParams(),
+            out,
+            Interrupting(),
+            sensor="truth",
+            neurons=small_material(),
+        )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["error"] == "interrupted"
+    assert summary["partial_metrics"] and summary["duration_s"] == pytest.approx(1.96, abs=1e-9)
+    assert (out / "bend_temperature_current.png").stat().st_size > 10_000
+    log, attrs = read_log(out / "log.h5")
+    assert len(log["t_s"]) == 99 and not bool(attrs["complete"])  # the 100th never decided

@@ -29,10 +29,13 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
+    import twin
+
     parser = argparse.ArgumentParser(
         prog="catheter-twin",
         description="MuJoCo digital twin of an SMA-actuated robotic catheter.",
     )
+    parser.add_argument("--version", action="version", version=f"catheter-twin {twin.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         try:

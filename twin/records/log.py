@@ -21,7 +21,15 @@ import numpy as np
 
 from twin.errors import InvalidInput
 
-__all__ = ["LOG_COLUMNS", "RunRecorder", "check_writable", "jsonable", "read_log", "write_summary"]
+__all__ = [
+    "LOG_COLUMNS",
+    "COLUMN_META",
+    "RunRecorder",
+    "check_writable",
+    "jsonable",
+    "read_log",
+    "write_summary",
+]
 
 LOG_COLUMNS: dict[str, tuple[int, ...]] = {
     "t_s": (),
@@ -66,6 +74,42 @@ repeat the degree ones exactly, so a replay feeds a controller the very numbers 
 ``frame_index`` numbers the camera frames (PNG names of ``--save-frames``), -1 between frames;
 ``loop_lateness_ms`` is how late the real-time loop woke for that sample (NaN off line).
 """
+
+_TENDONS = "xz+, xz-, yz+, yz-"
+_XYZ = "x, y, z (base frame)"
+COLUMN_META: dict[str, dict[str, str]] = {
+    "t_s": {"unit": "s", "meaning": "sample time"},
+    "duty": {"unit": "1", "columns": _TENDONS, "meaning": "PWM duty written at t_s, held"},
+    "current_a": {"unit": "A", "columns": _TENDONS, "meaning": "true rms current (twin)"},
+    "temperature_c": {"unit": "C", "columns": _TENDONS, "meaning": "true temperature (twin)"},
+    "temperature_estimate_c": {"unit": "C", "columns": _TENDONS, "meaning": "thermal observer"},
+    "temperature_measured_c": {"unit": "C", "columns": _TENDONS, "meaning": "thermocouples"},
+    "stress_pa": {"unit": "Pa", "columns": _TENDONS, "meaning": "tendon stress (twin)"},
+    "strain": {"unit": "1 (fraction)", "columns": _TENDONS, "meaning": "tendon strain (twin)"},
+    "tendon_length_m": {"unit": "m", "columns": _TENDONS, "meaning": "MuJoCo tendon length"},
+    "fraction_detwinned": {"unit": "1", "columns": _TENDONS, "meaning": "HRNN x_M+ (twin)"},
+    "fraction_austenite": {"unit": "1", "columns": _TENDONS, "meaning": "HRNN x_A (twin)"},
+    "tip_true_m": {"unit": "m", "columns": _XYZ, "meaning": "true tip (twin)"},
+    "tip_measured_m": {"unit": "m", "columns": _XYZ, "meaning": "measured tip (held)"},
+    "theta_deg": {"unit": "deg", "meaning": "true bend"},
+    "phi_deg": {"unit": "deg", "meaning": "true bending-plane orientation"},
+    "theta_measured_deg": {"unit": "deg", "meaning": "measured bend"},
+    "phi_measured_deg": {"unit": "deg", "meaning": "measured orientation"},
+    "theta_measured_rad": {"unit": "rad", "meaning": "measured bend, exact"},
+    "phi_measured_rad": {"unit": "rad", "meaning": "measured orientation, exact"},
+    "measurement_t_s": {"unit": "s", "meaning": "time of the measurement used"},
+    "theta_ref_deg": {"unit": "deg", "meaning": "reference bend"},
+    "phi_ref_deg": {"unit": "deg", "meaning": "reference orientation"},
+    "theta_ref_rad": {"unit": "rad", "meaning": "reference bend, exact"},
+    "phi_ref_rad": {"unit": "rad", "meaning": "reference orientation, exact"},
+    "measurement_valid": {"unit": "bool", "meaning": "the measurement was valid"},
+    "safety_flags": {"unit": "bits", "meaning": "SafetyFlag word (bits: attribute 'bits')"},
+    "backend_flags": {"unit": "bits", "meaning": "backend status bits (0 = nominal)"},
+    "frame_index": {"unit": "1", "meaning": "camera frame number, -1 between frames"},
+    "loop_lateness_ms": {"unit": "ms", "meaning": "real-time wake-up lateness (NaN off line)"},
+}
+"""Attributes of every dataset of ``log.h5``: unit, column names, meaning (true-state columns are
+NaN on hardware)."""
 
 _INT_COLUMNS = {
     "measurement_valid": np.int8,
@@ -119,6 +163,8 @@ class RunRecorder:
                 chunks=(chunk_rows, *shape),
                 dtype=_INT_COLUMNS.get(name, np.float64),
             )
+            for key, value in COLUMN_META.get(name, {}).items():
+                self._datasets[name].attrs[key] = value
         self._buffer: dict[str, list[Any]] = {name: [] for name in LOG_COLUMNS}
         self._flush_rows = flush_rows
         self.rows = 0
@@ -156,6 +202,11 @@ class RunRecorder:
         self.flush()
         return {name: ds[()] for name, ds in self._datasets.items()}
 
+    def set_dataset_attributes(self, name: str, **attributes: str) -> None:
+        """More attributes on one dataset (e.g. the meaning of each safety flag bit)."""
+        for key, value in attributes.items():
+            self._datasets[name].attrs[key] = value
+
     def finish(self, summary: Mapping[str, Any]) -> None:
         """Close the log and write ``summary.json`` with ``complete: true``."""
         self.summary = {**summary, "complete": True, "rows": self.rows + len(self._buffer["t_s"])}
@@ -165,6 +216,7 @@ class RunRecorder:
     def _close(self) -> None:
         if self._file.id.valid:
             self.flush()
+            self._file.attrs["complete"] = bool(self.summary.get("complete", False))
             self._file.close()
         write_summary(self.out_dir, self.summary or {"complete": False})
 

@@ -11,6 +11,7 @@ so this module knows no simulator and no controller.
 from __future__ import annotations
 
 import contextlib
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 
 from twin.errors import FaultError, InvalidInput
 from twin.io.protocol import IOBackend
-from twin.io.safety import SafetyGuard
+from twin.io.safety import SafetyFlag, SafetyGuard
 from twin.params import TwinParams
 from twin.records.log import RunRecorder, check_writable
 from twin.records.metrics import (
@@ -184,6 +185,10 @@ def run_experiment(
     try:
         with sigterm_as_interrupt(), RunRecorder(out_dir, attrs) as rec:
             rec.summary = summary
+            rec.set_dataset_attributes(
+                "safety_flags",
+                bits=json.dumps({f.name: int(f.value) for f in SafetyFlag if f.value}),
+            )
 
             def keep_duration(index: int, sample: Any) -> None:
                 summary["duration_s"] = sample.t_s
@@ -205,6 +210,13 @@ def run_experiment(
                     monitor=monitor,
                     latch_faults=latch_faults,
                 )
+            except KeyboardInterrupt:  # Ctrl-C or SIGTERM: keep what ran, plotted and measured
+                log = rec.arrays()
+                if len(log["t_s"]) > 1:
+                    summary.update(partial_metrics=True, duration_s=float(log["t_s"][-1]))
+                    with contextlib.suppress(Exception):  # never let a plot hide the interrupt
+                        plot_run(log, out_dir, f"{scenario.name} (interrupted)")
+                raise
             except FaultError as fault:
                 log = rec.arrays()
                 summary.update(

@@ -101,6 +101,7 @@ def run_header(
         "scenario": name,
         "seed": seed,
         "options_json": json.dumps(options),
+        "versions_json": json.dumps(versions()),
         **{k: v for k, v in extra.items() if v is not None},
     }
     summary: dict[str, Any] = {
