@@ -76,7 +76,7 @@ def test_truth_step_rises_within_5_s_to_the_reference_in_both_planes(tmp_path, n
     # within 1.5 deg after 16 s (the 20 s thermal mode still creeps; the full bar is the slow test)
     assert abs(log["theta_deg"][-1] - 60.0) < 1.5
     assert abs(log["phi_deg"][-1] - 45.0) < 1.5
-    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+    assert max(summary["max_temperature_c"].values()) < PARAMS.thermal.temperature_limit_c
     assert _pair_overlap(log["duty"]) == 0
     assert summary["controller_time_ms_p99"] > 0.0  # measured (its size is the bench's business)
 
@@ -175,7 +175,7 @@ def test_camera_step_meets_the_thesis_bars(tmp_path, name):
     assert summary["rise_time_s"] <= 5.0
     assert summary["steady_state_error_theta_deg"] <= 0.3
     assert summary["steady_state_error_phi_deg"] <= 0.2
-    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+    assert max(summary["max_temperature_c"].values()) < PARAMS.thermal.temperature_limit_c
 
 
 @pytest.mark.slow
@@ -188,7 +188,7 @@ def test_camera_circle_meets_the_tracking_bars(tmp_path, name):
     )
     assert summary["rms_error_theta_deg"] <= 1.0
     assert summary["rms_error_phi_deg"] <= 2.0
-    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+    assert max(summary["max_temperature_c"].values()) < PARAMS.thermal.temperature_limit_c
 
 
 # ------------------------------------------------------------------- the tuning command

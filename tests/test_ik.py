@@ -182,4 +182,4 @@ def test_default_ablation_path_through_the_cameras_reaches_every_point_within_1_
         "point_errors_mm"
     ]
     assert summary["path_max_error_mm"] < 1.0
-    assert max(summary["max_temperature_c"]) < PARAMS.thermal.temperature_limit_c
+    assert max(summary["max_temperature_c"].values()) < PARAMS.thermal.temperature_limit_c

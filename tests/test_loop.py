@@ -212,3 +212,40 @@ def test_an_interrupted_closed_loop_run_keeps_its_plots_and_partial_metrics(tmp_
     assert (out / "bend_temperature_current.png").stat().st_size > 10_000
     log, attrs = read_log(out / "log.h5")
     assert len(log["t_s"]) == 99 and not bool(attrs["complete"])  # the 100th never decided
+
+
+def test_every_run_type_writes_one_summary_schema(tmp_path):
+    from twin.run.scenarios import step_scenario
+
+    p = TwinParams()
+    runs = {
+        "pulse": run_on_twin(
+            make_scenario("pulse-fast", duration_s=2.0), p, tmp_path / "a", neurons=small_material()
+        ),
+        "duty": run_on_twin(
+            make_scenario(
+                "open-loop", input_path=write_csv(tmp_path / "d.csv", ["0,0.3,0,0,0", "1,0,0,0,0"])
+            ),
+            p,
+            tmp_path / "b",
+            neurons=small_material(),
+        ),
+        "step": run_on_twin(
+            step_scenario(duration_s=2.0),
+            p,
+            tmp_path / "c",
+            "pi",
+            sensor="truth",
+            neurons=small_material(),
+        ),
+    }
+    for name, s in runs.items():
+        assert set(s["max_temperature_c"]) == {"xz+", "xz-", "yz+", "yz-"}, name
+        assert {"guard", "events", "flagged_steps", "steps"} <= set(s["safety_events"]), name
+        assert s["duration_s"] == round(s["duration_s"], 6), name
+    assert runs["pulse"]["safety_events"]["guard"] == "off"
+    assert "peak_temperature_c" in runs["pulse"] and "peak_temperature_k" not in runs["pulse"]
+    assert set(runs["step"]["energy_j"]) == {"xz+", "xz-", "yz+", "yz-"}
+    # 2 s of a 60 deg step never settles: no steady-state error is claimed
+    assert runs["step"]["settled"] is False
+    assert runs["step"]["steady_state_error_theta_deg"] is None

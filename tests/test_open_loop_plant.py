@@ -44,7 +44,7 @@ def test_bend_and_temperature_time_constants_are_reported(pulse_slow):
 
 def test_pulse_fast_sixth_cycle_peak_is_340_to_360_k(tmp_path):
     s = run_on_twin(make_scenario("pulse-fast"), load_params(), tmp_path / "run", progress=False)
-    peaks = s["peak_temperature_k_per_cycle"]
+    peaks = s["peak_temperature_c_per_cycle"]
     assert len(peaks) >= 8
-    assert 340.0 <= peaks[5] <= 360.0  # thesis: about 350 K by the sixth cycle
+    assert 340.0 <= peaks[5] + 273.15 <= 360.0  # thesis: about 350 K by the sixth cycle (in C here)
     assert np.all(np.diff(peaks[:6]) > 0)  # the slow mode charges up cycle by cycle

@@ -194,7 +194,7 @@ def test_on_the_twin_the_cut_holds_the_true_peak_near_the_limit(tmp_path):
     assert np.max(np.abs(log["temperature_estimate_c"] - log["temperature_c"])) < 1e-6
     peak = float(np.max(log["temperature_c"][:, 0]))
     assert 40.0 <= peak < 40.5, peak  # one period of full duty past the limit, no more
-    assert summary["max_temperature_c"][0] == pytest.approx(peak)
+    assert summary["max_temperature_c"]["xz+"] == pytest.approx(peak)
 
 
 def test_thermocouples_replace_the_estimate_for_the_guard(tmp_path):

@@ -261,6 +261,7 @@ class SafetyGuard:
         An "event" is an onset: a flag set this step and not the step before.
         """
         return {
+            "guard": "on",
             "events": {k: v for k, v in self.events.items() if v},
             "flagged_steps": {k: v for k, v in self.flagged_steps.items() if v},
             "steps": self.steps,

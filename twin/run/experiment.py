@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ import numpy as np
 from twin.errors import FaultError, InvalidInput
 from twin.io.protocol import IOBackend
 from twin.io.safety import SafetyFlag, SafetyGuard
-from twin.params import TwinParams
+from twin.params import TENDON_NAMES, TwinParams
 from twin.records.log import RunRecorder, check_writable
 from twin.records.metrics import (
     path_metrics,
@@ -38,6 +39,8 @@ from twin.run.scenarios import Scenario
 from twin.thermal.observer import ThermalObserver
 
 __all__ = ["run_experiment", "make_drive", "n_periods_for"]
+
+KELVIN_OFFSET = 273.15
 
 
 def make_drive(scenario: Scenario, params: TwinParams, controller: Any | None) -> Drive:
@@ -114,6 +117,31 @@ def _closed_loop_metrics(
             )
         )
     return out
+
+
+def _one_schema(summary: dict[str, Any]) -> dict[str, Any]:
+    """summary.json in one schema for every run type: temperatures in C, per-tendon values keyed
+    by tendon name, ``duration_s`` to the microsecond, a step that never settled says so."""
+    for key in ("max_temperature_c", "energy_j"):
+        value = summary.get(key)
+        if isinstance(value, list) and len(value) == len(TENDON_NAMES):
+            summary[key] = dict(zip(TENDON_NAMES, value, strict=True))
+    if "peak_temperature_k" in summary:
+        summary["peak_temperature_c"] = summary.pop("peak_temperature_k") - KELVIN_OFFSET
+        summary["peak_temperature_c_per_cycle"] = [
+            t - KELVIN_OFFSET for t in summary.pop("peak_temperature_k_per_cycle", [])
+        ]
+    if isinstance(summary.get("duration_s"), float):
+        summary["duration_s"] = round(summary["duration_s"], 6)
+    if "settling_time_s" in summary:
+        settled = isinstance(summary["settling_time_s"], float) and math.isfinite(
+            summary["settling_time_s"]
+        )
+        summary["settled"] = settled
+        if not settled:  # no steady state to report an error of
+            summary["steady_state_error_theta_deg"] = None
+            summary["steady_state_error_phi_deg"] = None
+    return summary
 
 
 def run_experiment(
@@ -236,7 +264,13 @@ def run_experiment(
             if guard is not None:
                 summary["safety_events"] = guard.summary()
             else:
-                summary["safety_events"] = "off: constant-current characterisation (thesis 2.7)"
+                summary["safety_events"] = {
+                    "guard": "off",
+                    "reason": "constant-current characterisation (thesis 2.7)",
+                    "events": {},
+                    "flagged_steps": {},
+                    "steps": result.periods,
+                }
             title = scenario.name
             if scenario.closed_loop:
                 summary.update(
@@ -261,7 +295,7 @@ def run_experiment(
             plot_run(log, out_dir, title)
             if scenario.closed_loop:
                 plot_tracking(log, out_dir, title, params.tube.length_m, scenario.targets_m)
-            rec.finish(summary)
+            rec.finish(_one_schema(summary))
     finally:
         for sink in sinks:
             with contextlib.suppress(Exception):

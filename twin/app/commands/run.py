@@ -52,7 +52,7 @@ def _print_open_loop(name: str, summary: dict[str, Any], out: Path) -> None:
     if "peak_bend_deg" in summary:
         line += (
             f"; peak bend {summary['peak_bend_deg']:.1f} deg, residual "
-            f"{summary['residual_bend_deg']:.1f} deg, peak T {summary['peak_temperature_k']:.1f} K"
+            f"{summary['residual_bend_deg']:.1f} deg, peak T {summary['peak_temperature_c']:.1f} C"
         )
     print(f"{line} -> {out}")
 
