@@ -119,3 +119,24 @@ def test_default_parameters_and_materials_are_package_data():
     text = (ROOT / "pyproject.toml").read_text()
     for pattern in ("data/*.toml", "data/materials/*.npz", "data/flexinol/*"):
         assert pattern in text, pattern
+
+
+def test_bench_goals_and_the_readme_table():
+    from twin.app.commands.bench import GOALS, TABLE, check_goals, markdown_table
+
+    good = {
+        "loop_real_time_factor": 25.0,
+        "loop_cost_over_plain_mj_step": 1.2,
+        "tracker_ms_per_pair": 3.0,
+        "camera_loop_real_time_factor": 4.0,
+    }
+    assert check_goals(good) == []
+    bad = {**good, "loop_real_time_factor": 12.0}
+    missed = check_goals(bad)
+    assert len(missed) == 1 and "loop_real_time_factor = 12.0, goal >= 20" in missed[0]
+    assert len(check_goals({})) == len(GOALS)  # a missing key is a missed goal
+    table = markdown_table(good).splitlines()
+    assert len(table) == 2 + len(TABLE) and "| 25 | >= 20.0 |" in table[3]
+    readme = (ROOT / "README.md").read_text()
+    for key, _ in TABLE:  # the README's table is the command's table
+        assert f"| `{key}` |" in readme, key

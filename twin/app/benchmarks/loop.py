@@ -7,7 +7,10 @@ fair physics reference is the loop's own trajectory: the bare ``mj_step`` calls 
 parameters the loop wrote, chunk by chunk, from the loop's start state (only the ``mj_step`` calls
 are timed, and the replay must end in the loop's state, ``loop_replay_exact``).
 ``loop_cost_over_resting_mj_step`` keeps the first definition (bare steps from the loop's end
-state with the springs frozen, where the chain comes to rest) for comparison.
+state with the springs frozen, where the chain comes to rest) for comparison, and
+``loop_cost_over_plain_mj_step`` divides by plain ``mj_step`` on the bare chain (the physics
+benchmark's reference, measured in the same run): the headline, since it is what a user compares
+against. All three are printed side by side, with their references in microseconds.
 
 The loop is deterministic, so it is recorded once (untimed, which also warms it up) and then timed
 in ``REPEATS`` rounds of (loop from the same reset, its replay, the resting steps); the keys are
@@ -24,6 +27,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from twin.app.benchmarks.physics import bare_step_seconds
 from twin.params import TwinParams
 from twin.sim.catheter import Twin
 
@@ -110,7 +114,10 @@ def run(quick: bool = False) -> dict[str, float]:
     def median(f: Any) -> float:
         return float(np.median([f(r) for r in rounds]))
 
+    plain_s = bare_step_seconds(params, 2000 if quick else 10000)
     return {
+        "loop_cost_over_plain_mj_step": median(lambda r: r["loop"] / r["steps"]) / plain_s,
+        "loop_plain_mj_step_us": plain_s * 1e6,
         "loop_real_time_factor": median(lambda r: r["simulated"] / r["loop"]),
         "loop_cost_over_mj_step": median(lambda r: r["loop"] / r["bare"]),
         "loop_us_per_physics_step": median(lambda r: 1e6 * r["loop"] / r["steps"]),

@@ -35,19 +35,78 @@ def collect(quick: bool, only: list[str] | None = None) -> dict[str, object]:
     return results
 
 
+GOALS: dict[str, tuple[str, float]] = {
+    "loop_real_time_factor": (">=", 20.0),
+    "loop_cost_over_plain_mj_step": ("<=", 1.5),
+    "tracker_ms_per_pair": ("<", 5.0),
+    "camera_loop_real_time_factor": (">=", 2.0),
+}
+"""The speed goals `--check` holds a run to (docs/decisions.md)."""
+
+TABLE: tuple[tuple[str, str], ...] = (
+    ("physics_steps_per_s", "bare chain, plain mj_step"),
+    ("loop_real_time_factor", "SMA loop alone, no rendering"),
+    ("loop_cost_over_plain_mj_step", "SMA loop per step / plain mj_step"),
+    ("loop_cost_over_mj_step", "... / mj_step replaying the loop's own trajectory"),
+    ("loop_cost_over_resting_mj_step", "... / mj_step on the resting chain"),
+    ("step_truth_real_time_factor", "thesis step, truth sensor, guard and log"),
+    ("step_camera_real_time_factor", "thesis step through the cameras at 5 Hz"),
+    ("step_camera_realism_real_time_factor", "... with webcam realism"),
+    ("hrnn_update_us", "4 tendons x 400 neurons"),
+    ("render_ms_per_stereo_frame", "640x480, 4x MSAA, llvmpipe"),
+    ("tracker_ms_per_pair", "OpenCV tip tracker"),
+    ("camera_loop_real_time_factor", "loop + cameras, no controller"),
+    ("ik_solve_ms_p50", "mink IK, one segment"),
+    ("ik_solve_ms_p99", "mink IK, one segment"),
+    ("material_fit_s", "default material, full fit"),
+)
+"""The README's speed table, in order (`--markdown`)."""
+
+
+def check_goals(results: dict[str, object]) -> list[str]:
+    """The goals a run missed, in words (missing keys count as missed)."""
+    ops = {">=": lambda a, b: a >= b, "<=": lambda a, b: a <= b, "<": lambda a, b: a < b}
+    missed = []
+    for key, (op, goal) in GOALS.items():
+        value = results.get(key)
+        if not isinstance(value, float) or not ops[op](value, goal):
+            missed.append(f"{key} = {value!r}, goal {op} {goal:g}")
+    return missed
+
+
+def markdown_table(results: dict[str, object]) -> str:
+    """The README's speed table from one run's results."""
+    lines = ["| key | what | value | goal |", "|---|---|---|---|"]
+    for key, what in TABLE:
+        value = results.get(key)
+        shown = f"{value:.3g}" if isinstance(value, float) else "-"
+        goal = " ".join(map(str, GOALS[key])) if key in GOALS else "-"
+        lines.append(f"| `{key}` | {what} | {shown} | {goal} |")
+    return "\n".join(lines)
+
+
 def _bench(args: argparse.Namespace) -> int:
     results = collect(args.quick, args.only)
     if args.json:
         print(json.dumps(results))
+    elif args.markdown:
+        print(markdown_table(results))
     else:
         for key, value in results.items():
             print(f"{key:>36}: {value:.4g}" if isinstance(value, float) else f"{key:>36}: {value}")
+    if args.check:
+        missed = check_goals(results)
+        for line in missed:
+            print(f"bench: goal missed: {line}", file=sys.stderr)
+        return 1 if missed else 0
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="measure speed (physics, SMA loop, rendering, tracker)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--markdown", action="store_true", help="print the README's speed table")
+    p.add_argument("--check", action="store_true", help="exit 1 when a speed goal is missed")
     p.add_argument("--quick", action="store_true", help="shorter runs (noisier numbers)")
     p.add_argument("--only", nargs="*", help="benchmark modules to run (default: all)")
     p.set_defaults(func=_bench)
