@@ -233,3 +233,26 @@ def test_camera_run_logs_measured_and_true_tip_and_writes_video_and_frames(tmp_p
     assert (out / "cameras.mp4").stat().st_size > 1000
     frames = sorted((out / "frames").glob("cam_xz_*.png"))
     assert len(frames) == 6  # t = 0, 0.2, ..., 1.0 s at 5 Hz
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.parametrize("seed", [1, 2])  # the tuning saw seed 0 only
+@pytest.mark.parametrize("realism", [False, True])
+def test_camera_step_bars_hold_on_unseen_seeds_with_and_without_webcam_realism(
+    tmp_path, seed, realism
+):
+    summary = run_on_twin(
+        step_scenario(),
+        PARAMS,
+        tmp_path / "run",
+        make_controller("pi"),
+        sensor="camera",
+        realism=realism,
+        seed=seed,
+        video=False,
+    )
+    assert summary["settled"] and summary["rise_time_s"] <= 5.0
+    assert summary["steady_state_error_theta_deg"] <= 0.3
+    assert summary["steady_state_error_phi_deg"] <= 0.2
+    assert summary["measurement_invalid_fraction"] == 0.0
