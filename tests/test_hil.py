@@ -238,22 +238,7 @@ def test_a_raising_controller_latches_a_fault_and_zeroes_the_rig(tmp_path, rig_f
 
 def test_hil_cli_exit_codes_for_a_fault_and_for_no_rig(tmp_path, rig_factory):
     rig = rig_factory("--deliver", "tip")
-    cmd = [
-        sys.executable,
-        "-m",
-        "twin.app.cli",
-        "hil",
-        "step",
-        "--rig",
-        rig.address,
-        "--sensor",
-        "truth",
-        "--duration",
-        "6",
-        "--out",
-        str(tmp_path / "run"),
-    ]
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE)
+    proc = _hil_process(rig, tmp_path / "run", duration_s=6.0)
     time.sleep(4.0)
     rig.proc.send_signal(signal.SIGKILL)
     _, err = proc.communicate(timeout=30)

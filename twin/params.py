@@ -38,12 +38,16 @@ __all__ = [
     "SimParams",
     "LoopParams",
     "TwinParams",
+    "KELVIN_OFFSET",
     "DEFAULT_PARAMS_FILE",
     "PACKAGE_DATA_DIR",
     "load_params",
     "save_params",
     "tendon_index",
 ]
+
+KELVIN_OFFSET = 273.15
+"""0 C in kelvin: temperatures are kelvin inside, Celsius at the edges (architecture.md)."""
 
 TENDON_NAMES: tuple[str, str, str, str] = ("xz+", "xz-", "yz+", "yz-")
 """Tendon order everywhere in the project (architecture.md): index 0..3."""

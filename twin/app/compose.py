@@ -187,10 +187,9 @@ def replay_run(
     backend = ReplayBackend(recorded, deliver=sensor_entry(sensor).needs)
     calibration = None
     if backend.deliver == "frames":
-        from twin.model.builder import compile_scene
-        from twin.vision.calibration import calibration_from_model
+        from twin.vision.calibration import calibration_from_params
 
-        calibration = calibration_from_model(compile_scene(params))
+        calibration = calibration_from_params(params)
     t = recorded.data["t_s"]
     scenario = Scenario(
         name="replay",

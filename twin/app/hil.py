@@ -122,10 +122,9 @@ def run_hil(
     calibration = None
     camera_rate = None
     if sensor == "camera":
-        from twin.model.builder import compile_scene
-        from twin.vision.calibration import calibration_from_model
+        from twin.vision.calibration import calibration_from_params
 
-        calibration = calibration_from_model(compile_scene(params))
+        calibration = calibration_from_params(params)
     tip_sensor = make_sensor(sensor, calibration)
     ts = params.loop.control_period_s
     pacer = RealTimePacer(ts, clock=clock)

@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from twin.errors import HardwareError, InvalidInput
 from twin.io.clock import Clock, MonotonicClock
 from twin.io.protocol import BaseBackend, Sample
-from twin.params import TENDON_NAMES
+from twin.params import KELVIN_OFFSET, TENDON_NAMES
 
 __all__ = [
     "PwmChannel",
@@ -436,7 +436,7 @@ class DaqBackend(BaseBackend):
                 values = self._thermo_task.read()
             except Exception as exc:
                 raise HardwareError(f"thermocouple read failed: {exc}") from None
-            temps = np.asarray(values, dtype=float) + 273.15
+            temps = np.asarray(values, dtype=float) + KELVIN_OFFSET
         frames: dict[str, Any] = {}
         if self.camera is not None:
             frames = self.camera.grab(t) or {}

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from twin.errors import DataFileError, InvalidInput, InvalidParameter
 from twin.io.protocol import BaseBackend, Sample
 from twin.measurement import TipMeasurement
-from twin.params import CAMERA_NAMES, TwinParams
+from twin.params import CAMERA_NAMES, KELVIN_OFFSET, TwinParams
 from twin.records.video import frame_png_path
 
 __all__ = ["ReplayBackend", "RecordedLog", "load_recorded_log", "TRUTH_COLUMNS"]
@@ -158,7 +158,7 @@ class ReplayBackend(BaseBackend):
         truth = {name: d[name][k] for name in TRUTH_COLUMNS if name in d}
         temps = None
         if "temperature_measured_c" in d and np.all(np.isfinite(d["temperature_measured_c"][k])):
-            temps = d["temperature_measured_c"][k] + 273.15
+            temps = d["temperature_measured_c"][k] + KELVIN_OFFSET
         frames: dict[str, NDArray[Any]] = {}
         frame_index = int(d["frame_index"][k]) if "frame_index" in d else -1
         tip = None

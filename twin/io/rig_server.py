@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import os
 import threading
-import time
 from typing import Any
 
 import mujoco
@@ -327,16 +326,3 @@ class VirtualRig:
         if self._socket is not None:
             self._socket.close(0)
             self._socket = None
-
-
-def wait_for_port_file(path: Any, timeout_s: float = 30.0) -> int:
-    """The port a ``rig serve --port-file`` process wrote (for scripts and tests)."""
-    from pathlib import Path
-
-    p = Path(path)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout_s:
-        if p.exists() and p.read_text().strip():
-            return int(p.read_text().strip())
-        time.sleep(0.05)
-    raise InvalidInput(f"no rig port in {p} after {timeout_s:.0f} s")

@@ -41,11 +41,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.errors import InvalidInput, InvalidParameter
-from twin.params import TENDON_NAMES, ThermalParams, TwinParams
+from twin.params import KELVIN_OFFSET, TENDON_NAMES, ThermalParams, TwinParams
 
 __all__ = ["SafetyFlag", "SafetyGuard", "INVALID_MEASUREMENT_MODES", "OVER_TEMPERATURE_BITS"]
 
-KELVIN_OFFSET = 273.15
 INVALID_MEASUREMENT_MODES = ("hold", "zero")
 N = len(TENDON_NAMES)
 

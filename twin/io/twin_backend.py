@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from twin.errors import InvalidInput, InvalidParameter
 from twin.io.protocol import BaseBackend, Sample
 from twin.measurement import TipMeasurement
-from twin.params import TwinParams
+from twin.params import KELVIN_OFFSET, TwinParams
 from twin.sim.catheter import Twin, TwinState
 from twin.sma.hrnn import ThreePhaseNeurons
 from twin.thermal.thermocouple import SimulatedThermocouples, ThermocoupleSpec
@@ -40,8 +40,6 @@ __all__ = ["TwinBackend", "DELIVERIES", "truth_row"]
 
 DELIVERIES = ("frames", "tip", "none")
 """What a twin backend's samples carry for the tip: camera frames, the true tip, or nothing."""
-
-KELVIN_OFFSET = 273.15
 
 
 def truth_row(state: TwinState) -> dict[str, Any]:
@@ -117,13 +115,11 @@ class TwinBackend(BaseBackend):
 
     def calibration(self) -> RigCalibration:
         """The exact camera calibration of the twin's rig (what the lab gets from its boards)."""
-        from twin.model.builder import build_scene_spec
-        from twin.vision.calibration import calibration_from_model
+        from twin.vision.calibration import calibration_from_model, calibration_from_params
 
-        model = (
-            self.twin.model if self.twin is not None else build_scene_spec(self.params).compile()
-        )
-        return calibration_from_model(model)
+        if self.twin is None:
+            return calibration_from_params(self.params)
+        return calibration_from_model(self.twin.model)
 
     # -- hooks ----------------------------------------------------------------------------------
     def _configure(self) -> None:

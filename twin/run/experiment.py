@@ -22,7 +22,7 @@ import numpy as np
 from twin.errors import FaultError, InvalidInput
 from twin.io.protocol import IOBackend
 from twin.io.safety import SafetyFlag, SafetyGuard
-from twin.params import TENDON_NAMES, TwinParams
+from twin.params import KELVIN_OFFSET, TENDON_NAMES, TwinParams
 from twin.records.log import RunRecorder, check_writable
 from twin.records.metrics import (
     path_metrics,
@@ -39,8 +39,6 @@ from twin.run.scenarios import Scenario
 from twin.thermal.observer import ThermalObserver
 
 __all__ = ["run_experiment", "make_drive", "n_periods_for"]
-
-KELVIN_OFFSET = 273.15
 
 
 def make_drive(scenario: Scenario, params: TwinParams, controller: Any | None) -> Drive:
@@ -285,7 +283,7 @@ def run_experiment(
                     pulse_metrics(
                         log["t_s"],
                         log["theta_deg"],
-                        log["temperature_c"] + 273.15,
+                        log["temperature_c"] + KELVIN_OFFSET,
                         scenario.pulse_period_s,
                         scenario.pulse_on_fraction,
                     )

@@ -36,7 +36,7 @@ from twin.errors import FaultError, InvalidInput, LinkError, TwinError
 from twin.io.protocol import IOBackend, Sample
 from twin.io.safety import SafetyFlag, SafetyGuard
 from twin.measurement import Reference, TipMeasurement
-from twin.params import TENDON_NAMES
+from twin.params import KELVIN_OFFSET, TENDON_NAMES
 from twin.thermal.observer import ThermalObserver
 
 __all__ = [
@@ -50,7 +50,6 @@ __all__ = [
     "KELVIN_OFFSET",
 ]
 
-KELVIN_OFFSET = 273.15
 N = len(TENDON_NAMES)
 
 

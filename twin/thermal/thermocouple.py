@@ -24,11 +24,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.errors import InvalidParameter
-from twin.params import TENDON_NAMES
+from twin.params import KELVIN_OFFSET, TENDON_NAMES
 
 __all__ = ["ThermocoupleSpec", "SimulatedThermocouples"]
-
-KELVIN_OFFSET = 273.15
 
 
 @dataclass(frozen=True)

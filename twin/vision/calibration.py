@@ -44,6 +44,7 @@ __all__ = [
     "ChessboardSpec",
     "camera_from_model",
     "calibration_from_model",
+    "calibration_from_params",
     "save_calibration",
     "load_calibration",
     "calibrate_intrinsics",
@@ -350,6 +351,13 @@ def camera_from_model(
     R = _MJ_TO_CV @ data.cam_xmat[cid].reshape(3, 3).T
     t = -R @ data.cam_xpos[cid]
     return CameraCalibration(name=name, width=w, height=h, K=K, dist=np.zeros(5), R=R, t=t)
+
+
+def calibration_from_params(params: Any) -> RigCalibration:
+    """The exact calibration of the scene the parameters build (the twin's rig cameras)."""
+    from twin.model.builder import compile_scene
+
+    return calibration_from_model(compile_scene(params))
 
 
 def calibration_from_model(
