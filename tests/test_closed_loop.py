@@ -22,7 +22,7 @@ from twin.errors import InvalidInput
 from twin.params import load_params
 from twin.records.log import read_log
 from twin.run.scenarios import make_scenario, step_scenario
-from twin.run.tables import THETA_REACHABLE_DEG, read_waypoints_csv
+from twin.run.tables import read_waypoints_csv
 
 PARAMS = load_params()
 
@@ -101,7 +101,7 @@ def test_truth_step_with_off_controller_does_not_move(tmp_path):
         (["0,10,0", "5,20,0", "4,30,0"], "does not increase"),
         (["0,10,0", "5,nan,0"], "NaN or infinite"),
         (["0,10,0", "5,inf,0"], "NaN or infinite"),
-        (["0,10,0", "5,-3,0"], "negative"),
+        (["0,10,0", "5,-3,0"], "outside"),
         (["0,10,0"], "at least two"),
         (["0,10"], "expected 3 columns"),
     ],
@@ -136,28 +136,24 @@ def test_cli_unknown_controller_exits_2_before_the_run(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_unreachable_waypoints_are_clipped_and_counted_in_the_summary(tmp_path):
-    rows = ["0,0,0", "1,95,0", "2,120,30", "3,40,30"]
-    path = _write_waypoints(tmp_path / "w.csv", rows)
-    t, theta, _, clipped = read_waypoints_csv(path)
-    assert clipped == 2 and np.max(theta) == THETA_REACHABLE_DEG
+@pytest.mark.parametrize("bad_row", ["1,95,0", "1,-3,0"])
+def test_waypoints_out_of_the_workspace_are_refused_like_theta(tmp_path, capsys, bad_row):
+    path = _write_waypoints(tmp_path / "w.csv", ["0,0,0", bad_row, "3,40,30"])
+    with pytest.raises(InvalidInput, match=r"w.csv:3: .*outside \[0, 90\]"):
+        read_waypoints_csv(path)
     out = tmp_path / "run"
-    code = main(
-        ["run", "waypoints", "--file", str(path), "--sensor", "truth", "--json", "--out", str(out)]
-    )
-    assert code == 0
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["reference_clipped_rows"] == 2 and summary["complete"]
-    log, _ = read_log(out / "log.h5")
-    assert np.max(log["theta_ref_deg"]) == pytest.approx(THETA_REACHABLE_DEG)
-    assert math.isfinite(summary["rms_error_theta_deg"])
+    code = main(["run", "waypoints", "--file", str(path), "--sensor", "truth", "--out", str(out)])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "w.csv" in err[0] and "workspace" in err[0]
+    assert not out.exists()
 
 
-def test_reachable_waypoints_report_no_clipping(tmp_path):
+def test_reachable_waypoints_are_followed_as_written(tmp_path):
     path = _write_waypoints(tmp_path / "w.csv", ["0,0,0", "1,90,0", "2,40,30"])
     sc = make_scenario("waypoints", waypoints_path=path)
-    assert sc.clipped_rows == 0
     assert sc.reference_at(1.0)[0] == pytest.approx(math.radians(90.0))
+    assert sc.reference_at(1.5)[0] == pytest.approx(math.radians(65.0))
 
 
 # ------------------------------------------------------------- the issue-6 bars (cameras, slow)

@@ -192,8 +192,6 @@ def run_experiment(
     elif guard is None:
         guard = SafetyGuard.from_params(params)
     options = dict(scenario.options)
-    if scenario.closed_loop:
-        options = {"reference_clipped_rows": scenario.clipped_rows, **options}
     extra: dict[str, Any] = {"controller": drive.name if scenario.closed_loop else None}
     extra.update(summary_extra or {})
     attrs, summary = run_header(scenario.name, scenario.description, params, seed, options, **extra)

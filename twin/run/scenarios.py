@@ -83,7 +83,6 @@ class Scenario:
         tracking_window_s: (t0, t1) of the RMS tracking errors, or None.
         step: True for a set-point step (rise, settling, overshoot, steady state are measured).
         options: The options that made it, for the summary.
-        clipped_rows: Reference samples clipped to the reachable range.
         targets_m: Tip targets in the base frame [m] (a path of points), or None.
         target_windows_s: (t0, t1) of each target: when the reference asks for it.
         reference_stale: () -> True while a live reference source is stale (held), or None.
@@ -101,7 +100,6 @@ class Scenario:
     tracking_window_s: tuple[float, float] | None = None
     step: bool = False
     options: dict[str, Any] = field(default_factory=dict)
-    clipped_rows: int = 0
     targets_m: tuple[tuple[float, float, float], ...] | None = None
     target_windows_s: tuple[tuple[float, float], ...] | None = None
     reference_stale: Callable[[], bool] | None = None
@@ -333,7 +331,7 @@ def circle_scenario(
 
 def waypoints_scenario(path: Path, duration_s: float | None = None) -> Scenario:
     """Linear interpolation between waypoint rows (a joystick or planner recording)."""
-    t, theta_deg, phi_deg, clipped = read_waypoints_csv(path)
+    t, theta_deg, phi_deg = read_waypoints_csv(path)
     duration = float(t[-1]) if duration_s is None else duration_s
     # phi between rows takes the short way round (170 -> -170 deg passes 180, not 0)
     phi_unwrapped = np.degrees(np.unwrap(np.radians(phi_deg)))
@@ -348,7 +346,6 @@ def waypoints_scenario(path: Path, duration_s: float | None = None) -> Scenario:
         reference_at=ref,
         tracking_window_s=(float(t[1]), duration),
         description=f"waypoints {path} ({len(t)} rows)",
-        clipped_rows=clipped,
     )
 
 

@@ -26,7 +26,7 @@ __all__ = [
 ]
 
 THETA_REACHABLE_DEG = 90.0
-"""Largest reference the twin accepts unclipped: the thesis' maximum bend (thesis-facts.md)."""
+"""Largest bend a reference may ask for: the thesis' maximum bend (thesis-facts.md)."""
 
 
 def _read_rows(
@@ -115,22 +115,24 @@ def read_duty_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return table[:, 0], table[:, 1:]
 
 
-def read_waypoints_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Rows ``t_s, theta_deg, phi_deg`` -> (t, theta_deg, phi_deg, rows clipped to 90 deg).
+def read_waypoints_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows ``t_s, theta_deg, phi_deg`` -> (t, theta_deg, phi_deg).
 
-    A negative theta is rejected (see :func:`read_time_table` for the other checks); theta above the
-    reachable 90 deg is clipped and counted (the summary reports it as ``reference_clipped_rows``;
-    ``--theta`` above 90 deg is refused instead, since a single set-point out of reach is a typo).
+    theta must lie in [0, 90] deg, the reachable workspace (:data:`THETA_REACHABLE_DEG`), like
+    ``--theta``: a row out of reach is refused with its line number rather than clipped, since a
+    controller chasing a clipped reference reports errors against a path nobody asked for. See
+    :func:`read_time_table` for the other checks.
     """
 
     def check(values: list[float]) -> str | None:
-        return f"theta_deg {values[1]} is negative" if values[1] < 0 else None
+        if not 0.0 <= values[1] <= THETA_REACHABLE_DEG:
+            return f"theta_deg {values[1]} is outside [0, {THETA_REACHABLE_DEG:g}] (the workspace)"
+        return None
 
     arr = read_time_table(path, ["t_s", "theta_deg", "phi_deg"], "waypoints", check)
     if len(arr) < 2:
         raise InvalidInput(f"{path}: needs at least two waypoints")
-    clipped = int(np.sum(arr[:, 1] > THETA_REACHABLE_DEG))
-    return arr[:, 0], np.minimum(arr[:, 1], THETA_REACHABLE_DEG), arr[:, 2], clipped
+    return arr[:, 0], arr[:, 1], arr[:, 2]
 
 
 def read_points_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
