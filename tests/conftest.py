@@ -2,12 +2,15 @@
 
 The renderer makes its own off-screen context (``twin/vision/gl.py``: EGL unless ``MUJOCO_GL`` names
 another backend), so nothing needs setting here. Tests marked ``render`` are skipped (not failed)
-when no such context can be made on this machine.
+when no such context can be made on this machine, unless ``CATHETER_TWIN_STRICT_RENDER=1`` (set by
+``.ci/run``): then the session stops with the reason, since a CI run whose render tests were all
+skipped would pass without having checked a single image.
 """
 
 from __future__ import annotations
 
 import functools
+import os
 
 import pytest
 
@@ -40,6 +43,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     problem = egl_problem()
     if not problem:
         return
+    if os.environ.get("CATHETER_TWIN_STRICT_RENDER") == "1":
+        raise pytest.UsageError(
+            f"CATHETER_TWIN_STRICT_RENDER=1 but off-screen OpenGL (EGL) is unavailable: {problem}"
+        )
     skip = pytest.mark.skip(reason=f"off-screen OpenGL (EGL) unavailable: {problem}")
     for item in items:
         if "render" in item.keywords:

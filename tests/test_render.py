@@ -5,9 +5,12 @@ string and the MuJoCo version that made them (``metadata.json``). Geometric chec
 ball centre found in a fresh render must sit within 0.25 px of the one in the golden image (other
 GL drivers move it by ~0.04 px, vision-hil.md 2.2) and within 0.3 px of the projected
 ``tip_marker`` site (measured: median 0.04 px, max 0.2 px over 160 views). Pixels must match
-exactly when the renderer string is the golden's; otherwise only a coarse check runs (under 0.5 %
-of pixels off by more than 16), which catches broken lighting or framing but, like any global
-metric, not a 1-px shift of a 9-px ball (vision-hil.md 2.2): the geometric check does that.
+exactly when the GL renderer, MuJoCo and OpenCV are the golden's; otherwise only a coarse check
+runs (under 0.5 % of pixels off by more than 16), which catches broken lighting or framing but,
+like any global metric, not a 1-px shift of a 9-px ball (vision-hil.md 2.2): the geometric check
+does that. That fallback is never silent: it warns (``GoldenStackWarning``, in pytest's warnings
+summary), and with ``CATHETER_TWIN_STRICT_RENDER=1`` (set by ``.ci/run``) it fails, as does a
+skipped render test (``tests/conftest.py``).
 
 Regenerate after a deliberate change of the scene: ``CATHETER_TWIN_REGEN_GOLDEN=1 pytest
 tests/test_render.py -k golden``.
@@ -18,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from pathlib import Path
 
 import cv2
@@ -39,6 +43,12 @@ GOLDEN_POSES = {
     "diagonal_90": (90.0, 135.0),
 }
 REGEN = os.environ.get("CATHETER_TWIN_REGEN_GOLDEN") == "1"
+STRICT = os.environ.get("CATHETER_TWIN_STRICT_RENDER") == "1"
+GOLDEN_STACK = ("gl_renderer", "mujoco_version", "opencv_version")
+
+
+class GoldenStackWarning(UserWarning):
+    """The golden views were made by another GL renderer, MuJoCo or OpenCV: pixels checked coarsely."""
 
 
 def _tip(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -197,6 +207,33 @@ def golden_problems(
     return problems
 
 
+def golden_is_exact(meta: dict, stack: dict[str, str], strict: bool = STRICT) -> bool:  # type: ignore[type-arg]
+    """True when ``stack`` (renderer, MuJoCo, OpenCV) is the one that made the goldens; else warn
+    (or, ``strict``, fail) naming what differs, and return False (coarse pixel check)."""
+    differ = [
+        f"{k} {meta.get(k)!r} -> {stack[k]!r}" for k in GOLDEN_STACK if meta.get(k) != stack[k]
+    ]
+    if not differ:
+        return True
+    message = (
+        f"golden views were made with another stack ({'; '.join(differ)}): pixels are compared "
+        "only coarsely. Look at fresh renders, then regenerate: CATHETER_TWIN_REGEN_GOLDEN=1 "
+        "pytest tests/test_render.py -k golden"
+    )
+    if strict:
+        pytest.fail(message)
+    warnings.warn(message, GoldenStackWarning, stacklevel=2)
+    return False
+
+
+def _stack(renderer: StereoRenderer) -> dict[str, str]:
+    return {
+        "gl_renderer": renderer.gl_renderer(),
+        "mujoco_version": mujoco.__version__,
+        "opencv_version": cv2.__version__,
+    }
+
+
 @pytest.fixture(scope="module")
 def golden_renders(vision_scene, stereo_renderer):  # type: ignore[no-untyped-def]
     model, data, calib = vision_scene
@@ -212,9 +249,7 @@ def golden_renders(vision_scene, stereo_renderer):  # type: ignore[no-untyped-de
 def _regenerate(golden_renders, renderer: StereoRenderer) -> None:  # type: ignore[no-untyped-def]
     GOLDEN_DIR.mkdir(exist_ok=True)
     meta = {
-        "gl_renderer": renderer.gl_renderer(),
-        "mujoco_version": mujoco.__version__,
-        "opencv_version": cv2.__version__,
+        **_stack(renderer),
         "width": renderer.width,
         "height": renderer.height,
         "offsamples": int(renderer.model.vis.quality.offsamples),
@@ -250,7 +285,7 @@ def test_golden_views_still_match(golden_renders, stereo_renderer, vision_scene)
         _regenerate(golden_renders, stereo_renderer)
     meta, images = _load_golden()
     assert set(meta["poses"]) == set(GOLDEN_POSES)
-    exact = meta["gl_renderer"] == stereo_renderer.gl_renderer()
+    exact = golden_is_exact(meta, _stack(stereo_renderer))
     tracker = TipTracker(vision_scene[2])
     for pose, (frames, tip, px) in golden_renders.items():
         # the scene itself has not moved: same site position as when the golden was made
@@ -259,6 +294,18 @@ def test_golden_views_still_match(golden_renders, stereo_renderer, vision_scene)
         assert not problems, f"{pose} ({'exact' if exact else 'coarse'}): {problems}"
         m = tracker.measure(images[pose])
         assert m.valid and np.linalg.norm(m.tip - tip) < 0.1e-3
+
+
+@pytest.mark.parametrize("key", GOLDEN_STACK)
+def test_goldens_from_another_stack_warn_or_fail_never_silently(key):  # type: ignore[no-untyped-def]
+    meta, _ = _load_golden()
+    same = {k: meta[k] for k in GOLDEN_STACK}
+    assert golden_is_exact(meta, same, strict=True)
+    other = dict(same, **{key: "9.9.9"})
+    with pytest.warns(GoldenStackWarning, match=key):
+        assert not golden_is_exact(meta, other, strict=False)
+    with pytest.raises(pytest.fail.Exception, match=key):
+        golden_is_exact(meta, other, strict=True)
 
 
 def _shift_ball(img: np.ndarray, uv: tuple[float, float], dx: int) -> np.ndarray:

@@ -69,21 +69,45 @@ def _reason_known(m: TipMeasurement) -> bool:
 # ----------------------------------------------------------------------------- accuracy
 
 
-def test_tracks_every_clean_render_within_0p1_mm_of_the_marker_site(rendered, tracker):  # type: ignore[no-untyped-def]
-    errors, theta_errors = [], []
+CLEAN_MAX_MM, CLEAN_MEDIAN_MM, CLEAN_BIAS_MM = 0.07, 0.025, 0.01
+"""What the tracker reaches on clean renders (2026-12-16 over the 51 poses: max 0.046 mm, median
+0.015 mm, mean error vector 0.004 mm), with a margin; a 0.03 mm bias breaks them."""
+
+
+def _clean_render_problems(error_vectors_m: list[np.ndarray]) -> list[str]:
+    errors_mm = np.linalg.norm(error_vectors_m, axis=1) * 1e3
+    bias_mm = float(np.linalg.norm(np.mean(error_vectors_m, axis=0))) * 1e3
+    problems = []
+    if errors_mm.max() >= CLEAN_MAX_MM:
+        problems.append(f"max error {errors_mm.max():.4f} mm")
+    if np.median(errors_mm) >= CLEAN_MEDIAN_MM:
+        problems.append(f"median error {np.median(errors_mm):.4f} mm")
+    if bias_mm >= CLEAN_BIAS_MM:
+        problems.append(f"mean error vector {bias_mm:.4f} mm")
+    return problems
+
+
+def test_tracks_every_clean_render_to_what_the_tracker_achieves(rendered, tracker):  # type: ignore[no-untyped-def]
+    vectors, theta_errors = [], []
     for theta, phi, truth, views in rendered:
         m = tracker.measure(views)
         assert m.valid, f"theta {math.degrees(theta):.1f} phi {math.degrees(phi):.1f}: {m.reason}"
-        errors.append(float(np.linalg.norm(m.tip - truth)))
+        vectors.append(m.tip - truth)
         theta_errors.append(abs(m.theta_rad - theta))
         if theta > math.radians(5.0):
             dphi = math.remainder(m.phi_rad - phi, 2.0 * math.pi)
             assert abs(dphi) < math.radians(0.5)
-    errors_mm = np.asarray(errors) * 1e3
-    assert len(errors) >= 50
-    assert errors_mm.max() < 0.1, errors_mm.max()
-    assert np.median(errors_mm) < 0.05, np.median(errors_mm)
+    assert len(vectors) >= 50
+    assert not _clean_render_problems(vectors)
     assert math.degrees(max(theta_errors)) < 0.2
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_a_planted_bias_of_0p03_mm_fails_the_accuracy_bars(rendered, tracker, axis):  # type: ignore[no-untyped-def]
+    offset = np.zeros(3)
+    offset[axis] = 0.03e-3
+    vectors = [tracker.measure(views).tip + offset - truth for _, _, truth, views in rendered]
+    assert _clean_render_problems(vectors)
 
 
 def test_reported_pixels_are_the_projected_marker_centre(rendered, tracker, vision_scene):  # type: ignore[no-untyped-def]

@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +34,7 @@ from twin.records.plots import plot_run, plot_tracking
 from twin.records.video import VideoRecorder
 from twin.run.folder import run_header, sigterm_as_interrupt
 from twin.run.loop import ClosedLoopDrive, Drive, LoopResult, OpenLoopDrive, run_loop
+from twin.run.progress import resolve_progress
 from twin.run.scenarios import Scenario
 from twin.thermal.observer import ThermalObserver
 
@@ -155,7 +155,7 @@ def run_experiment(
     video_fps: float | None = None,
     save_frames: bool = False,
     guard: SafetyGuard | None = None,
-    progress: bool | None = None,
+    progress: bool | str | None = None,
     summary_extra: dict[str, Any] | None = None,
     pacer: Any | None = None,
     monitor: Any | None = None,
@@ -175,7 +175,8 @@ def run_experiment(
         video_fps: Write the frames the backend delivers into ``cameras.mp4`` at this rate.
         save_frames: Also write each frame's views as PNGs into ``frames/``.
         guard: The safety guard (default: from ``params``); unguarded scenarios get none.
-        progress: Progress bar (default: when stderr is a terminal).
+        progress: None: a bar when stderr is a terminal, else a plain line per tenth of the
+            run; False: none; or a mode of :func:`twin.run.progress.resolve_progress`.
         summary_extra: More header keys (sensor, backend, camera rate, ...).
         pacer: Real-time pacing (:class:`twin.run.pacing.RealTimePacer`); its jitter and deadline
             misses go into the summary.
@@ -195,8 +196,9 @@ def run_experiment(
     extra: dict[str, Any] = {"controller": drive.name if scenario.closed_loop else None}
     extra.update(summary_extra or {})
     attrs, summary = run_header(scenario.name, scenario.description, params, seed, options, **extra)
-    show = sys.stderr.isatty() if progress is None else progress
+    show = resolve_progress(progress)
     n = n_periods_for(scenario.duration_s, ts)
+    limit_c = None if guard is None else guard.temperature_limit_c  # drawn on the plots
     sinks: list[VideoRecorder] = []
     if video_fps is not None or save_frames:
         sinks.append(
@@ -229,6 +231,7 @@ def run_experiment(
                     frame_sinks=sinks,
                     progress=show,
                     description=scenario.name,
+                    period_s=ts,
                     on_period=keep_duration,
                     pacer=pacer,
                     monitor=monitor,
@@ -239,7 +242,12 @@ def run_experiment(
                 if len(log["t_s"]) > 1:
                     summary.update(partial_metrics=True, duration_s=float(log["t_s"][-1]))
                     with contextlib.suppress(Exception):  # never let a plot hide the interrupt
-                        plot_run(log, out_dir, f"{scenario.name} (interrupted)")
+                        plot_run(
+                            log,
+                            out_dir,
+                            f"{scenario.name} (interrupted)",
+                            temperature_limit_c=limit_c,
+                        )
                 raise
             except FaultError as fault:
                 log = rec.arrays()
@@ -288,9 +296,11 @@ def run_experiment(
                 )
             if not scenario.closed_loop:
                 title = f"{scenario.name}: {scenario.description}"
-            plot_run(log, out_dir, title)
+            plot_run(log, out_dir, title, temperature_limit_c=limit_c)
             if scenario.closed_loop:
-                plot_tracking(log, out_dir, title, params.tube.length_m, scenario.targets_m)
+                plot_tracking(
+                    log, out_dir, title, params.tube.length_m, scenario.targets_m, metrics=summary
+                )
             rec.finish(_one_schema(summary))
     finally:
         for sink in sinks:

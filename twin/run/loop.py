@@ -30,13 +30,13 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from tqdm import tqdm
 
 from twin.errors import FaultError, InvalidInput, LinkError, TwinError
 from twin.io.protocol import IOBackend, Sample
 from twin.io.safety import SafetyFlag, SafetyGuard
 from twin.measurement import Reference, TipMeasurement
 from twin.params import KELVIN_OFFSET, TENDON_NAMES
+from twin.run.progress import progress_periods, resolve_progress
 from twin.thermal.observer import ThermalObserver
 
 __all__ = [
@@ -229,8 +229,9 @@ def run_loop(
     guard: SafetyGuard | None,
     recorder: RowSink | None = None,
     frame_sinks: Iterable[FrameSink] = (),
-    progress: bool = False,
+    progress: bool | str = False,
     description: str = "",
+    period_s: float | None = None,
     on_period: Callable[[int, Sample], None] | None = None,
     pacer: Any | None = None,
     monitor: Any | None = None,
@@ -251,8 +252,10 @@ def run_loop(
             constant-current characterisation (duties are still checked to be in [0, 1]).
         recorder: Receives one row per sample.
         frame_sinks: Receive every frame pair as it arrives (videos).
-        progress: Show a progress bar.
+        progress: ``"bar"``, ``"lines"`` (plain lines for a log file or CI), ``"off"``; True picks
+            a bar on a terminal and lines elsewhere (:func:`twin.run.progress.resolve_progress`).
         description: Its label.
+        period_s: The control period, for the progress lines' simulated seconds.
         on_period: Called after each recorded row with (index, sample) (run-time checks, sweeps).
         pacer: A :class:`twin.run.pacing.RealTimePacer`: each read waits for its deadline (a
             real-time run); None runs as fast as the backend answers.
@@ -281,9 +284,8 @@ def run_loop(
         sampled_at = time.perf_counter()
         try:
             sample = backend.read()
-            for index in tqdm(
-                range(n_periods + 1), disable=not progress, unit="step", desc=description
-            ):
+            mode = resolve_progress(progress)
+            for index in progress_periods(n_periods + 1, period_s, mode, description):
                 if sample.frames:
                     for sink in sinks:
                         sink.write(sample.frames)
