@@ -1,10 +1,12 @@
 """The twin loop: determinism, scatter, stability, bad input, agreement with the PCB scheme."""
 
 import math
+import os
+from pathlib import Path
 
-import mujoco
 import numpy as np
 import pytest
+from reference_models import ReferenceLoop, independent_loop, trajectory_row
 
 from twin.errors import InvalidInput
 from twin.params import TwinParams
@@ -169,109 +171,6 @@ def test_steady_bend_agrees_with_quasi_static_pcb_scheme(material, active, passi
 # --------------------------------------------------------------------------------------------
 # The optimised loop against the loop as first written (issue 4: speed without other changes)
 # --------------------------------------------------------------------------------------------
-
-
-class ReferenceLoop:
-    """The Twin loop as first written (commit 784d0ce), on public APIs only: every HRNN update
-    recomputes the linearisation, validates its inputs and rewrites the springs. It drives a
-    Twin's own model, data, network and thermal model, so both share everything but the loop."""
-
-    def __init__(self, tw: Twin) -> None:
-        self.tw = tw
-
-    def reset(self, seed: int) -> None:
-        from twin.sma.coupling import scattered_neurons
-
-        tw, p = self.tw, self.tw.params
-        neurons, tw.prestrain = scattered_neurons(tw.base_neurons, p, np.random.default_rng(seed))
-        tw.hrnn = ThreePhaseHRNN(neurons, "series")
-        tw.thermal.reset()
-        mujoco.mj_resetData(tw.model, tw.data)
-        ambient = np.full(4, p.thermal.ambient_temperature_k)
-        install_prestrain(tw.hrnn, tw.prestrain, ambient, p.tendon.pretension_pa)
-        self.temperature_hrnn_k = ambient.copy()
-        tw.stress_pa = np.zeros(4)
-        self.apply_coupling()
-        mujoco.mj_forward(tw.model, tw.data)
-        self.update_hrnn(0.0, np.zeros(4))
-        for _ in range(0, round(1.0 / p.sim.timestep_s), tw._hrnn_every):
-            mujoco.mj_step(tw.model, tw.data, tw._hrnn_every)
-            self.update_hrnn(0.0, np.zeros(4))
-        tw.data.time = 0.0
-
-    def strain(self) -> np.ndarray:
-        tw = self.tw
-        return tw.prestrain + (tw.data.ten_length - tw._straight_length_m) / tw._length_m
-
-    def update_hrnn(self, dt_s: float, current_squared: np.ndarray) -> None:
-        tw = self.tw
-        if dt_s > 0.0:
-            tw.thermal.step(current_squared, dt_s)
-        temperature = tw.thermal.temperature_k
-        strain = self.strain()
-        previous = self.temperature_hrnn_k
-        step_k = tw.params.loop.max_temperature_step_k
-        d_temperature = float(np.max(np.abs(temperature - previous)))
-        c, x = tw.hrnn.linearisation()
-        d_stress = float(np.max(np.abs(np.maximum((strain - x) / c, 0.0) - tw.stress_pa)))
-        if d_temperature < step_k and d_stress < 2e6:
-            self.apply_coupling()
-            return
-        n_sub = max(1, math.ceil(d_temperature / step_k))
-        for k in range(1, n_sub + 1):
-            sigma = self.implicit_update(strain, previous + (temperature - previous) * (k / n_sub))
-        self.temperature_hrnn_k = temperature.copy()
-        tw.stress_pa = sigma
-        self.apply_coupling()
-
-    def implicit_update(self, strain: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
-        hrnn = self.tw.hrnn
-        c, x = hrnn.linearisation()
-        sigma0 = np.maximum((strain - x) / c, 0.0)
-        before = hrnn.state
-        hrnn.update(sigma0, temperature_k)
-        c, x = hrnn.linearisation()
-        sigma1 = np.maximum((strain - x) / c, 0.0)
-        bad = np.abs(sigma1 - sigma0) > 2e6
-        if not np.any(bad):
-            return sigma0
-        lo = np.where(bad, 0.0, sigma0)
-        hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
-        for _ in range(24):
-            mid = 0.5 * (lo + hi)
-            hrnn.set_state(before)
-            hrnn.update(mid, temperature_k)
-            c, x = hrnn.linearisation()
-            high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
-            hi = np.where(bad & high, mid, hi)
-            lo = np.where(bad & ~high, mid, lo)
-        sigma = 0.5 * (lo + hi)
-        hrnn.set_state(before)
-        hrnn.update(sigma, temperature_k)
-        return sigma
-
-    def apply_coupling(self) -> None:
-        tw = self.tw
-        c, x = tw.hrnn.linearisation()
-        if tw.params.loop.coupling == "spring":
-            tw.model.tendon_stiffness[:] = tw._area_m2 / (c * tw._length_m)
-            tw.model.tendon_lengthspring[:, 0] = 0.0
-            tw.model.tendon_lengthspring[:, 1] = tw._straight_length_m - tw._length_m * (
-                tw.prestrain - x
-            )
-        else:
-            tw.data.ctrl[:] = np.maximum((self.strain() - x) / c, 0.0) * tw._area_m2
-
-    def step(self, duty: np.ndarray | None = None, current_a: np.ndarray | None = None) -> None:
-        tw = self.tw
-        i_max = tw.params.thermal.max_current_a
-        j = duty * i_max**2 if duty is not None else current_a**2  # type: ignore[operator]
-        h, done = tw.params.sim.timestep_s, 0
-        while done < tw._substeps:
-            n = min(tw._hrnn_every, tw._substeps - done)
-            mujoco.mj_step(tw.model, tw.data, n)
-            done += n
-            self.update_hrnn(n * h, j)
 
 
 def loop_log(tw: Twin) -> np.ndarray:
@@ -457,6 +356,108 @@ def test_loop_reproduces_the_trajectories_recorded_before_the_speed_work(inputs,
     got, want = np.array(rows), np.array(recorded)
     np.testing.assert_allclose(got[:, :3], want[:, :3], rtol=0, atol=1e-9 * 0.13)
     np.testing.assert_allclose(got[:, 3:], want[:, 3:], rtol=0, atol=1e-9 * 1e8)
+
+
+TRAJECTORY_FILE = Path(__file__).parent / "golden" / "loop_trajectory.npz"
+TRAJECTORY_TOLERANCE = {
+    # absolute, per quantity: other machines may round tanh / expm in the last bits; a planted
+    # error in a kernel (a sigmoid, a threshold, a thermal pole) is many orders above these
+    "qpos_rad": 1e-9,
+    "temperature_k": 1e-9,
+    "stress_pa": 1.0,
+    "strain": 1e-12,
+    "mean_detwinned": 1e-9,
+    "mean_austenite": 1e-9,
+    "f_detwinned": 1e-9,
+}
+
+
+def trajectory_inputs(period_s: float):  # type: ignore[no-untyped-def]
+    """6 s of random duties on all four tendons, 4 s of full duty on xz+ alone (a large bend, its
+    wire transforming), then 2 s of full duty on all four (the bisection branch)."""
+    one = ("duty", np.array([1.0, 0.0, 0.0, 0.0]))
+    every = ("duty", np.ones(4))
+    return (
+        random_duty_inputs(period_s, 6.0)
+        + [one] * round(4.0 / period_s)
+        + [every] * round(2.0 / period_s)
+    )
+
+
+def record_trajectory(step, tw, inputs) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
+    rows = []
+    for kind, u in inputs:
+        step(**{kind: u})
+        rows.append(trajectory_row(tw))
+    return {key: np.array([row[key] for row in rows]) for key in rows[0]}
+
+
+def _recorded_trajectory() -> dict[str, np.ndarray]:
+    if os.environ.get("CATHETER_TWIN_REGEN_GOLDEN") == "1":  # from the reference, never the Twin
+        loop = independent_loop(PARAMS, seed=0)
+        got = record_trajectory(loop.step, loop.tw, trajectory_inputs(loop.tw.control_period_s))
+        np.savez_compressed(TRAJECTORY_FILE, **got)
+    with np.load(TRAJECTORY_FILE) as data:
+        return {key: data[key] for key in data.files}
+
+
+def _trajectory_problems(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> list[str]:
+    problems = []
+    for key, tol in TRAJECTORY_TOLERANCE.items():
+        if got[key].shape != want[key].shape:
+            problems.append(f"{key}: shape {got[key].shape} != recorded {want[key].shape}")
+            continue
+        err = np.abs(got[key] - want[key]).reshape(len(want[key]), -1).max(axis=1)
+        if np.any(err > tol):
+            k = int(np.argmax(err > tol))
+            problems.append(f"{key}: first off at period {k} by {err[k]:.3g} (tolerance {tol:g})")
+    return problems
+
+
+def test_the_twin_follows_the_dense_recorded_reference_trajectory_every_period():
+    """Every control period of 10 s (joint angles, temperatures, stresses, strains, phase
+    fractions) against a recording made by the independent kernels of ``reference_models``."""
+    want = _recorded_trajectory()
+    tw = Twin(PARAMS, seed=0)
+    got = record_trajectory(tw.step, tw, trajectory_inputs(tw.control_period_s))
+    # the recording exercises the transformation: hot wires, detwinned fraction recovered, a bend
+    assert want["temperature_k"].max() > 345.0
+    assert np.ptp(want["mean_detwinned"], axis=0).max() > 0.15
+    assert np.abs(want["qpos_rad"]).sum(axis=1).max() > 0.5
+    problems = _trajectory_problems(got, want)
+    assert not problems, problems
+
+
+def test_the_independent_reference_reproduces_its_recording():
+    """The recording is the reference kernels' (so the test above compares two implementations)."""
+    loop = independent_loop(PARAMS, seed=0)
+    got = record_trajectory(loop.step, loop.tw, trajectory_inputs(loop.tw.control_period_s))
+    assert not _trajectory_problems(got, _recorded_trajectory())
+
+
+@pytest.mark.parametrize(
+    ("kernel", "planted"),
+    [
+        ("sigmoid", lambda h: setattr(h, "_half_chi_m", h._half_chi_m * (1 + 1e-6))),
+        ("threshold", lambda h: setattr(h, "_s0", h._s0 + 1e3)),
+    ],
+)
+def test_a_planted_kernel_error_leaves_the_recorded_trajectory(kernel, planted):
+    tw = Twin(PARAMS, seed=0)
+    planted(tw.hrnn)
+    tw._implicit.refresh()
+    got = record_trajectory(tw.step, tw, trajectory_inputs(tw.control_period_s)[:200])
+    want = {k: v[:200] for k, v in _recorded_trajectory().items()}
+    assert _trajectory_problems(got, want), kernel
+
+
+def test_a_planted_thermal_pole_error_leaves_the_recorded_trajectory():
+    tw = Twin(PARAMS, seed=0)
+    tw.thermal._taus = tw.thermal._taus * (1 + 1e-6)
+    tw.thermal._zoh_cache.clear()
+    got = record_trajectory(tw.step, tw, trajectory_inputs(tw.control_period_s)[:200])
+    want = {k: v[:200] for k, v in _recorded_trajectory().items()}
+    assert any("temperature_k" in p for p in _trajectory_problems(got, want))
 
 
 def test_loop_network_survives_deepcopy_and_pickle(material):

@@ -1,0 +1,249 @@
+"""Independent re-implementations of the twin's kernels, written from the equations, for tests.
+
+Nothing here calls ``twin.sma.hrnn`` or ``twin.thermal`` arithmetic: the neuron parameters are read
+as data, and the updates are written the plain way (``scipy.special.expit`` sigmoids, a matrix
+exponential for the thermal model), so a planted error in the optimised kernels (``tanh`` sigmoid
+form, fused buffers, cached ZOH rows) cannot also be in the reference.
+
+- :class:`ReferenceThreePhaseHRNN`: equations 3.12-3.19, 3.23 (equations.md 1.5), T_r = T_f.
+- :class:`ReferenceTwoLagThermal`: equation 2.22 as the linear system ``dz/dt = A z + B j``,
+  discretised with ``scipy.linalg.expm`` of the augmented matrix (exact for a held ``j``).
+- :class:`ReferenceLoop`: the twin's plugin loop as first written, on whatever network and thermal
+  model the Twin it drives holds (its own kernels, or the two above).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.linalg import expm
+from scipy.special import expit
+
+from twin.sim.catheter import Twin
+from twin.sma.coupling import install_prestrain
+from twin.sma.hrnn import ThreePhaseHRNN
+
+
+@dataclass
+class ReferenceState:
+    f_m: np.ndarray
+    f_a: np.ndarray
+
+
+class ReferenceThreePhaseHRNN:
+    """Series (stress-based) three-phase network, one per tendon, from its parameter arrays."""
+
+    def __init__(self, neurons, f_m: np.ndarray, f_a: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+        self.neurons = neurons
+        a = neurons.to_arrays()
+        self.tf = np.asarray(a["temperature_f_k"], dtype=float)
+        self.af = np.asarray(a["slope_pa_k"], dtype=float)
+        self.s0 = np.asarray(a["sigma_twinned_pa"], dtype=float)
+        self.width = np.asarray(a["width_pa"], dtype=float)
+        self.w2 = np.asarray(a["weight"], dtype=float) ** 2
+        self.wd2 = np.asarray(a["fixed_detwinned_weight"], dtype=float) ** 2
+        self.wa2 = np.asarray(a["fixed_austenite_weight"], dtype=float) ** 2
+        self.chi_m = float(a["chi_m_per_pa"])
+        self.chi_a = float(a["chi_a_per_k"])
+        self.e_a = float(a["e_austenite_pa"])
+        self.e_m = float(a["e_martensite_pa"])
+        self.eps_t = float(a["transformation_strain"])
+        self.f_m = np.array(f_m, dtype=float)
+        self.f_a = np.array(f_a, dtype=float)
+
+    @property
+    def state(self) -> ReferenceState:
+        return ReferenceState(self.f_m.copy(), self.f_a.copy())
+
+    def set_state(self, state: ReferenceState) -> None:
+        self.f_m = state.f_m.copy()
+        self.f_a = state.f_a.copy()
+
+    def update(self, stress_pa: np.ndarray, temperature_k: np.ndarray) -> None:
+        """(3.12), (3.13) with thresholds (3.17), (3.18) at f_A(k-1), simplified by (3.20)-(3.22)."""
+        s = np.asarray(stress_pa, dtype=float).reshape(-1, 1)
+        t = np.asarray(temperature_k, dtype=float).reshape(-1, 1)
+        sigma_f = self.s0 + self.af * (t - self.tf) * self.f_a  # (3.17)
+        sigma_r = sigma_f - self.width  # (3.18)
+        f_m = (1.0 - self.f_m) * expit(self.chi_m * (s - sigma_f)) + self.f_m * expit(
+            self.chi_m * (s - sigma_r)
+        )  # (3.12)
+        self.f_m = np.clip(f_m, 0.0, 1.0)
+        self.f_a = expit(self.chi_a * (t - self.tf)) * np.ones_like(self.f_m)  # (3.13)
+
+    def linearisation(self) -> tuple[np.ndarray, np.ndarray]:
+        """strain = C sigma + X: the series output (3.19) summed with weights w^2 (3.23)."""
+        x_m = self.f_m
+        x_a = (1.0 - self.f_m) * self.f_a  # (3.15)
+        x_t = (1.0 - self.f_m) * (1.0 - self.f_a)  # (3.16)
+        compliance = (x_m + x_t) / self.e_m + x_a / self.e_a
+        c = np.sum(self.w2 * compliance, axis=-1) + self.wd2 / self.e_m + self.wa2 / self.e_a
+        x = self.eps_t * (np.sum(self.w2 * x_m, axis=-1) + self.wd2)
+        return c, x
+
+
+class ReferenceTwoLagThermal:
+    """``T = T_amb + z1 + z2``, ``tau_k dz_k/dt = -z_k + g_k j`` (2.22), one pair per tendon."""
+
+    def __init__(self, thermal_params, modes: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+        p = thermal_params
+        self.ambient_k = float(p.ambient_temperature_k)
+        self.taus = np.array([p.time_constant_fast_s, p.time_constant_slow_s])
+        self.gains = np.array([p.gain_fast_k_a2, p.gain_slow_k_a2])
+        self.modes = np.array(modes, dtype=float)
+        self._phi: dict[float, np.ndarray] = {}
+
+    @property
+    def temperature_k(self) -> np.ndarray:
+        return self.ambient_k + self.modes.sum(axis=1)
+
+    def step(self, current_squared_a2: np.ndarray, dt_s: float) -> np.ndarray:
+        """Exact ZOH over ``dt_s``: ``expm([[A, B], [0, 0]] dt)`` of the augmented system."""
+        phi = self._phi.get(dt_s)
+        if phi is None:
+            m = np.zeros((3, 3))
+            m[0, 0], m[1, 1] = -1.0 / self.taus
+            m[:2, 2] = self.gains / self.taus
+            phi = self._phi[dt_s] = expm(m * dt_s)
+        j = np.asarray(current_squared_a2, dtype=float)
+        augmented = np.column_stack([self.modes, j])  # (n, 3)
+        self.modes = (augmented @ phi.T)[:, :2]
+        return self.temperature_k
+
+
+class ReferenceLoop:
+    """The Twin loop as first written (commit 784d0ce), on public APIs only: every HRNN update
+    recomputes the linearisation, validates its inputs and rewrites the springs. It drives a
+    Twin's own model, data, network and thermal model, so both share everything but the loop."""
+
+    def __init__(self, tw: Twin) -> None:
+        self.tw = tw
+
+    def reset(self, seed: int) -> None:
+        from twin.sma.coupling import scattered_neurons
+
+        tw, p = self.tw, self.tw.params
+        neurons, tw.prestrain = scattered_neurons(tw.base_neurons, p, np.random.default_rng(seed))
+        tw.hrnn = ThreePhaseHRNN(neurons, "series")
+        tw.thermal.reset()
+        mujoco.mj_resetData(tw.model, tw.data)
+        ambient = np.full(4, p.thermal.ambient_temperature_k)
+        install_prestrain(tw.hrnn, tw.prestrain, ambient, p.tendon.pretension_pa)
+        self.temperature_hrnn_k = ambient.copy()
+        tw.stress_pa = np.zeros(4)
+        self.apply_coupling()
+        mujoco.mj_forward(tw.model, tw.data)
+        self.update_hrnn(0.0, np.zeros(4))
+        for _ in range(0, round(1.0 / p.sim.timestep_s), tw._hrnn_every):
+            mujoco.mj_step(tw.model, tw.data, tw._hrnn_every)
+            self.update_hrnn(0.0, np.zeros(4))
+        tw.data.time = 0.0
+
+    def strain(self) -> np.ndarray:
+        tw = self.tw
+        return tw.prestrain + (tw.data.ten_length - tw._straight_length_m) / tw._length_m
+
+    def update_hrnn(self, dt_s: float, current_squared: np.ndarray) -> None:
+        tw = self.tw
+        if dt_s > 0.0:
+            tw.thermal.step(current_squared, dt_s)
+        temperature = tw.thermal.temperature_k
+        strain = self.strain()
+        previous = self.temperature_hrnn_k
+        step_k = tw.params.loop.max_temperature_step_k
+        d_temperature = float(np.max(np.abs(temperature - previous)))
+        c, x = tw.hrnn.linearisation()
+        d_stress = float(np.max(np.abs(np.maximum((strain - x) / c, 0.0) - tw.stress_pa)))
+        if d_temperature < step_k and d_stress < 2e6:
+            self.apply_coupling()
+            return
+        n_sub = max(1, math.ceil(d_temperature / step_k))
+        for k in range(1, n_sub + 1):
+            sigma = self.implicit_update(strain, previous + (temperature - previous) * (k / n_sub))
+        self.temperature_hrnn_k = temperature.copy()
+        tw.stress_pa = sigma
+        self.apply_coupling()
+
+    def implicit_update(self, strain: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
+        hrnn = self.tw.hrnn
+        c, x = hrnn.linearisation()
+        sigma0 = np.maximum((strain - x) / c, 0.0)
+        before = hrnn.state
+        hrnn.update(sigma0, temperature_k)
+        c, x = hrnn.linearisation()
+        sigma1 = np.maximum((strain - x) / c, 0.0)
+        bad = np.abs(sigma1 - sigma0) > 2e6
+        if not np.any(bad):
+            return sigma0
+        lo = np.where(bad, 0.0, sigma0)
+        hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
+        for _ in range(24):
+            mid = 0.5 * (lo + hi)
+            hrnn.set_state(before)
+            hrnn.update(mid, temperature_k)
+            c, x = hrnn.linearisation()
+            high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
+            hi = np.where(bad & high, mid, hi)
+            lo = np.where(bad & ~high, mid, lo)
+        sigma = 0.5 * (lo + hi)
+        hrnn.set_state(before)
+        hrnn.update(sigma, temperature_k)
+        return sigma
+
+    def apply_coupling(self) -> None:
+        tw = self.tw
+        c, x = tw.hrnn.linearisation()
+        if tw.params.loop.coupling == "spring":
+            tw.model.tendon_stiffness[:] = tw._area_m2 / (c * tw._length_m)
+            tw.model.tendon_lengthspring[:, 0] = 0.0
+            tw.model.tendon_lengthspring[:, 1] = tw._straight_length_m - tw._length_m * (
+                tw.prestrain - x
+            )
+        else:
+            tw.data.ctrl[:] = np.maximum((self.strain() - x) / c, 0.0) * tw._area_m2
+
+    def step(self, duty: np.ndarray | None = None, current_a: np.ndarray | None = None) -> None:
+        tw = self.tw
+        i_max = tw.params.thermal.max_current_a
+        j = duty * i_max**2 if duty is not None else current_a**2  # type: ignore[operator]
+        h, done = tw.params.sim.timestep_s, 0
+        while done < tw._substeps:
+            n = min(tw._hrnn_every, tw._substeps - done)
+            mujoco.mj_step(tw.model, tw.data, n)
+            done += n
+            self.update_hrnn(n * h, j)
+
+
+def independent_loop(params, seed: int = 0) -> ReferenceLoop:  # type: ignore[no-untyped-def]
+    """A Twin driven by :class:`ReferenceLoop` on the two reference kernels above.
+
+    The initial state (installed pre-strain, settled straight pose, scatter of ``seed``) is the
+    Twin's own after construction; from there on every HRNN and thermal update is the reference's.
+    """
+    tw = Twin(params, seed=seed)
+    tw.hrnn = ReferenceThreePhaseHRNN(tw.hrnn.neurons, tw.hrnn.f_m, tw.hrnn.f_a)
+    tw.thermal = ReferenceTwoLagThermal(params.thermal, tw.thermal.modes)
+    loop = ReferenceLoop(tw)
+    loop.temperature_hrnn_k = tw._temperature_hrnn_k.copy()
+    return loop
+
+
+TRAJECTORY_NEURONS = slice(None, None, 16)
+"""Neurons whose f_M+ the dense trajectory records (every 16th of each tendon)."""
+
+
+def trajectory_row(tw) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
+    """What the dense trajectory records after a control period."""
+    w2 = tw.hrnn.neurons.weight**2
+    return {
+        "qpos_rad": tw.data.qpos.copy(),
+        "temperature_k": np.asarray(tw.thermal.temperature_k, dtype=float).copy(),
+        "stress_pa": np.asarray(tw.stress_pa, dtype=float).copy(),
+        "strain": tw.prestrain + (tw.data.ten_length - tw._straight_length_m) / tw._length_m,
+        "mean_detwinned": np.sum(w2 * tw.hrnn.f_m, axis=-1) / np.sum(w2, axis=-1),
+        "mean_austenite": np.sum(w2 * tw.hrnn.f_a, axis=-1) / np.sum(w2, axis=-1),
+        "f_detwinned": np.asarray(tw.hrnn.f_m)[:, TRAJECTORY_NEURONS].copy(),
+    }
