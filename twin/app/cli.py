@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from twin.errors import TwinError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "DescriptionAndDefaultsFormatter"]
 
 # Each module defines ``register(subparsers)``, which adds its sub-command(s) with a ``func``.
 COMMAND_MODULES = (
@@ -28,11 +28,29 @@ COMMAND_MODULES = (
 )
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends ``(default: X)`` where it says something: not when the help already names the
+    default, nor for None (the help says what happens then) or a flag's False."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        default = action.default
+        if "default" in text.lower() or default is None or default is False:
+            return text
+        if isinstance(default, str) and default == argparse.SUPPRESS:
+            return text
+        return super()._get_help_string(action)
+
+
+class DescriptionAndDefaultsFormatter(_DefaultsFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults as above, and a description printed as written (a command's usage examples)."""
+
+
 class _Parser(argparse.ArgumentParser):
     """Sub-command parsers whose --help shows every option's default."""
 
     def __init__(self, *args: object, **kwargs: object) -> None:
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", _DefaultsFormatter)
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
 
 

@@ -201,7 +201,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument(
         "--seed", type=int, default=0, help="tendon scatter seed (a reset may change it)"
     )
-    s.add_argument("--seconds", type=float, default=None, help="stop after this rig time [s]")
+    s.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help="stop after this rig time [s] (default: run until stopped)",
+    )
     s.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
     s.set_defaults(func=_serve)
 
@@ -231,10 +236,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     h.add_argument("--sensor", choices=sensor_names(), default="camera", help="tip sensor")
     h.add_argument("--controller", default="pi", help="controller (default pi)")
-    h.add_argument("--theta", type=float, default=None, help="step/circle: theta reference [deg]")
-    h.add_argument("--phi", type=float, default=None, help="step: phi reference [deg]")
+    h.add_argument(
+        "--theta",
+        type=float,
+        default=None,
+        help="step/circle: theta reference [deg] (default: the scenario's)",
+    )
+    h.add_argument(
+        "--phi", type=float, default=None, help="step: phi reference [deg] (default: 45)"
+    )
     h.add_argument("--file", default=None, help="waypoints CSV")
-    h.add_argument("--duration", type=float, default=None, help="run time [s]")
+    h.add_argument(
+        "--duration", type=float, default=None, help="run time [s] (default: the scenario's)"
+    )
     h.add_argument("--seed", type=int, default=0, help="the virtual rig's scatter seed")
     h.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
     h.add_argument("--out", default=None, help="run folder (default: runs/hil-<scenario>-<time>)")

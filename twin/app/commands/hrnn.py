@@ -139,9 +139,9 @@ def register(subparsers: Any) -> None:
         metavar="FILE",
         help="isobaric curves (Temperature Strain Stress; C, strain, MPa)",
     )
-    f.add_argument("--out", required=True, metavar="MODEL.npz")
+    f.add_argument("--out", required=True, metavar="MODEL.npz", help="fitted model file to write")
     f.add_argument("--neurons", type=int, default=300, help="neurons drawn (default 300)")
-    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--seed", type=int, default=0, help="seed of the neuron draws")
     f.add_argument("--rounds", type=int, default=30, help="re-seeding rounds (default 30)")
     f.add_argument("--chi-m", type=float, default=1e-6, help="chi_m [1/Pa] (default 1e-6)")
     f.add_argument(
@@ -157,12 +157,18 @@ def register(subparsers: Any) -> None:
         metavar="MODEL.npz",
         help="model file or material name (flexinol_thesis, flexinol)",
     )
-    e.add_argument("--data", nargs="+", required=True, metavar="FILE")
+    e.add_argument(
+        "--data",
+        nargs="+",
+        required=True,
+        metavar="FILE",
+        help="isobaric curves (Temperature Strain Stress; C, strain, MPa)",
+    )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
     c = sub.add_parser("calibrate", help="map a fitted wire to the thesis' transformation stresses")
-    c.add_argument("--model", required=True, metavar="MODEL.npz")
-    c.add_argument("--out", required=True, metavar="MODEL.npz")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--model", required=True, metavar="MODEL.npz", help="fitted model (hrnn fit)")
+    c.add_argument("--out", required=True, metavar="MODEL.npz", help="calibrated model to write")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
     c.set_defaults(func=_calibrate)

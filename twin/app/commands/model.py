@@ -96,5 +96,5 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="scene XML (default: built from the default parameters)",
     )
     c.add_argument("--seconds", type=float, default=1.0, help="simulated time to step")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
     c.set_defaults(func=_check)

@@ -125,8 +125,12 @@ def _tune(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tune", help="tune the PI / PID gains on one plane of the twin")
-    p.add_argument("--kind", choices=("pi", "pid", "both"), default="both")
-    p.add_argument("--plane", choices=("xz", "yz"), default="xz")
+    p.add_argument(
+        "--kind", choices=("pi", "pid", "both"), default="both", help="controller form(s) to tune"
+    )
+    p.add_argument(
+        "--plane", choices=("xz", "yz"), default="xz", help="plane to identify and tune on"
+    )
     p.add_argument("--params", default=None, help="parameter TOML (default: the model's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the tendon scatter")
     p.add_argument(

@@ -1,13 +1,8 @@
 """``catheter-twin calibrate`` and ``catheter-twin track``: camera calibration and tip tracking.
 
-* ``calibrate --from-model [SCENE.xml] --out CALIB.json``: the exact calibration of the scene
-  cameras (default scene: ``models/catheter/scene.xml``).
-* ``calibrate --board-images DIR --out CALIB.json``: the lab procedure on a folder of chessboard
-  views (layout in :func:`twin.vision.calibration.calibrate_from_board_dir`).
-* ``calibrate --render-boards DIR [--from-model SCENE.xml]``: photograph a board in the twin and
-  write such a folder (to rehearse the lab procedure).
-* ``track --calib CALIB.json --xz A.png --yz B.png [--json]``: one tip measurement; exit code 0
-  when it is valid, 1 when it is not (the reason is printed).
+The commands and their help text are :data:`CALIBRATE_DESCRIPTION` (plain text: it is what
+``calibrate --help`` prints); the board-folder layout is in
+:func:`twin.vision.calibration.calibrate_from_board_dir`.
 """
 
 from __future__ import annotations
@@ -16,9 +11,24 @@ import argparse
 import json
 import math
 
+from twin.app.cli import DescriptionAndDefaultsFormatter
 from twin.errors import DataFileError, InvalidInput
 
-__all__ = ["register"]
+__all__ = ["register", "CALIBRATE_DESCRIPTION"]
+
+CALIBRATE_DESCRIPTION = """\
+Camera calibration for the tip tracker, three ways:
+
+  calibrate --from-model [SCENE.xml] --out CALIB.json
+      the exact calibration of the scene's cameras (no SCENE: the scene built from the
+      default parameters)
+  calibrate --board-images DIR --out CALIB.json
+      the lab procedure on a folder of chessboard views of both cameras
+  calibrate --render-boards DIR [--from-model SCENE.xml]
+      photograph a board in the twin and write such a folder (to rehearse the procedure)
+
+Then: catheter-twin track --calib CALIB.json --xz A.png --yz B.png [--json]
+"""
 
 
 def _scene_spec(value: str | None):  # type: ignore[no-untyped-def]
@@ -108,8 +118,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     cal = subparsers.add_parser(
         "calibrate",
         help="camera calibration: exact from the model, or from chessboard images",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=CALIBRATE_DESCRIPTION,
+        formatter_class=DescriptionAndDefaultsFormatter,
     )
     cal.add_argument(
         "--from-model",
@@ -117,7 +127,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         const="",
         default=None,
         metavar="SCENE.xml",
-        help="exact calibration of the scene cameras (default scene: models/catheter/scene.xml)",
+        help="exact calibration of the scene cameras (default scene: built from the packaged parameters)",
     )
     cal.add_argument("--board-images", metavar="DIR", help="lab procedure on board views in DIR")
     cal.add_argument(
@@ -125,8 +135,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     cal.add_argument("--views", type=int, default=12, help="board views per camera (render)")
     cal.add_argument("--seed", type=int, default=0, help="seed of the board poses (render)")
-    cal.add_argument("--width", type=int, default=None, help="image width [px]")
-    cal.add_argument("--height", type=int, default=None, help="image height [px]")
+    cal.add_argument(
+        "--width",
+        type=int,
+        default=None,
+        help="image width [px] (default: the model camera's, 640)",
+    )
+    cal.add_argument(
+        "--height",
+        type=int,
+        default=None,
+        help="image height [px] (default: the model camera's, 480)",
+    )
     cal.add_argument("--out", metavar="CALIB.json", help="calibration file to write")
     cal.set_defaults(func=_calibrate)
 
@@ -135,7 +155,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="measure the tip from one image pair",
         description="Measure the tip ball from a cam_xz and a cam_yz image (exit 1 if invalid).",
     )
-    tr.add_argument("--calib", required=True, metavar="CALIB.json")
+    tr.add_argument(
+        "--calib", required=True, metavar="CALIB.json", help="calibration file (calibrate --out)"
+    )
     tr.add_argument("--xz", required=True, metavar="A.png", help="the cam_xz image")
     tr.add_argument("--yz", required=True, metavar="B.png", help="the cam_yz image")
     tr.add_argument("--json", action="store_true", help="print one JSON object")
