@@ -48,3 +48,13 @@ def test_help_explains_every_option_and_shows_each_default_once(name):
         )
         if meaningful:
             assert "default" in shown.lower(), f"{name} {action.option_strings[-1]}: {shown!r}"
+
+
+def test_the_readme_lists_every_command():
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    missing = [n for n in COMMANDS if not re.search(rf"catheter-twin {re.escape(n)}\b", readme)]
+    # sub-actions may be listed as `hrnn eval` after a `catheter-twin hrnn fit` on the same line
+    missing = [n for n in missing if f"`{n.split()[-1]} " not in readme and f"`{n} " not in readme]
+    assert not missing, missing
