@@ -252,3 +252,26 @@ def test_camera_step_bars_hold_on_unseen_seeds_with_and_without_webcam_realism(
     assert summary["steady_state_error_theta_deg"] <= 0.3
     assert summary["steady_state_error_phi_deg"] <= 0.2
     assert summary["measurement_invalid_fraction"] == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.parametrize("seed", [1, 2])  # the tuning saw seed 0 only
+@pytest.mark.parametrize("realism", [False, True])
+def test_camera_circle_bars_hold_on_unseen_seeds_with_and_without_webcam_realism(
+    tmp_path, seed, realism
+):
+    summary = run_on_twin(
+        make_scenario("circle"),
+        PARAMS,
+        tmp_path / "run",
+        make_controller("pi"),
+        sensor="camera",
+        realism=realism,
+        seed=seed,
+        video=False,
+    )
+    assert summary["rms_error_theta_deg"] <= 1.0
+    assert summary["rms_error_phi_deg"] <= 2.0
+    assert max(summary["max_temperature_c"].values()) < PARAMS.thermal.temperature_limit_c
+    assert summary["measurement_invalid_fraction"] == 0.0
