@@ -149,27 +149,98 @@ def test_camera_rate_renders_on_its_time_grid(vision_scene):  # type: ignore[no-
 
 
 @pytest.mark.render
-def test_video_recorder_writes_side_by_side_mp4_and_png_frames(vision_scene, tmp_path):  # type: ignore[no-untyped-def]
-    model, data, _ = vision_scene
+def test_video_recorder_writes_side_by_side_mp4_and_png_frames(  # type: ignore[no-untyped-def]
+    vision_scene, stereo_renderer, tmp_path
+):
+    """cameras.mp4 is H.264 (yuv420p, moov first) with every frame, annotated (camera, time, a
+    ring on the tracked tip, "no tip" when invalid) in colours the tracker still sees through;
+    the PNG frames are the raw views, bit for bit."""
+    import av
+
+    from twin.measurement import TipMeasurement
+    from twin.records.video import annotate_views, frame_png_path
+
+    model, data, calibration = vision_scene
+    tracker = TipTracker(calibration)
     path = tmp_path / "run" / "video.mp4"
-    with (
-        StereoRenderer(model, width=320, height=240) as r,
-        VideoRecorder(path, fps=10.0, png_dir=tmp_path / "frames") as rec,
-    ):
+    raws, shots = [], []
+    with VideoRecorder(path, fps=10.0, png_dir=tmp_path / "frames") as rec:
         for k in range(5):
             set_bend(model, data, 0.3 * k, 0.5)
-            rec.write(r.render(data))
-    cap = cv2.VideoCapture(str(path))
-    n, size = 0, None
-    while True:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        n, size = n + 1, frame.shape
-    cap.release()
-    assert n == 5 and size == (240, 640, 3)
+            views = stereo_renderer.render(data)
+            raw = {name: view.copy() for name, view in views.items()}
+            m = tracker.measure(views, t_s=0.1 * k)
+            if k == 4:
+                m = TipMeasurement.invalid(0.4, "no tip: test")
+            rec.write(views, t_s=0.1 * k, measurement=m)
+            assert all(np.array_equal(views[n], raw[n]) for n in CAMERA_NAMES)  # not drawn on
+            raws.append(raw)
+            shots.append(m)
+    assert all(m.valid for m in shots[:4]), [m.reason for m in shots]
+
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
+        pictures = list(container.decode(stream))
+    decoded = [f.to_ndarray(format="bgr24") for f in pictures]
+    assert len(decoded) == 5 and decoded[0].shape == (480, 1280, 3)
+    np.testing.assert_allclose([f.time for f in pictures], np.arange(5) / 10.0)  # 10 fps
+    data_bytes = path.read_bytes()
+    assert data_bytes.index(b"moov") < data_bytes.index(b"mdat")  # faststart
+
     pngs = sorted(p.name for p in (tmp_path / "frames").glob("*.png"))
     assert len(pngs) == 10 and pngs[0] == "cam_xz_000000.png"
+    for k, raw in enumerate(raws):
+        for name in CAMERA_NAMES:
+            png = cv2.imread(str(frame_png_path(tmp_path / "frames", name, k)), cv2.IMREAD_COLOR)
+            assert np.array_equal(png, raw[name]), f"{name} frame {k} is not the raw view"
+
+    yy, xx = np.mgrid[0:480, 0:1280]
+    for k, (raw, m) in enumerate(zip(raws, shots, strict=True)):
+        plain = side_by_side(raw).astype(int)
+        drawn = annotate_views(raw, t_s=0.1 * k, measurement=m).astype(int)
+        changed = np.abs(drawn - plain).max(axis=2) > 40
+        near_tip = np.zeros_like(changed)
+        for x0, name in zip((0, 640), CAMERA_NAMES, strict=True):
+            u, v = m.pixels[name] if m.valid else tracker.measure(raw, t_s=0).pixels[name]
+            near = np.hypot(xx - x0 - u, yy - v) < 26
+            assert changed[near].any() == m.valid, f"frame {k} {name}: tip ring drawn iff valid"
+            near_tip |= near
+        labels = (yy > 450) | ((yy < 35) & (not m.valid))
+        assert changed[labels].any()  # camera names and times (and "no tip")
+        assert not changed[~(near_tip | labels) & (np.abs(xx - 640) > 1)].any()  # nothing else
+        # the video is that annotated frame, up to compression, and still tracks
+        assert np.abs(decoded[k].astype(int) - drawn).mean() < 1.0
+        in_video = np.abs(decoded[k].astype(int) - plain).max(axis=2) > 40
+        assert in_video[labels].any() and (in_video[near_tip].any() or not m.valid)
+        if m.valid:
+            again = tracker.measure({"cam_xz": decoded[k][:, :640], "cam_yz": decoded[k][:, 640:]})
+            assert again.valid and math.dist(again.tip_m, m.tip_m) < 5e-5
+    red = decoded[4][:35].astype(int)
+    assert ((red[..., 2] - red[..., 1]) > 80).any()  # the red "no tip" label
+
+
+def test_video_recorder_pads_odd_sizes_and_refuses_bad_input(tmp_path):  # type: ignore[no-untyped-def]
+    import av
+
+    from twin.errors import InvalidInput
+
+    views = {name: np.full((41, 31, 3), 255, np.uint8) for name in CAMERA_NAMES}
+    with VideoRecorder(tmp_path / "odd.mp4", fps=7.5) as rec:
+        rec.write(views, t_s=0.0)
+        rec.write(views)
+        with pytest.raises(InvalidInput, match="t_s"):
+            rec.write(views, t_s=float("nan"))
+        with pytest.raises(InvalidInput, match="TipMeasurement"):
+            rec.write(views, measurement={"cam_xz": (1.0, 2.0)})  # type: ignore[arg-type]
+        with pytest.raises(InvalidInput, match="differs"):
+            rec.write({name: np.full((40, 30, 3), 255, np.uint8) for name in CAMERA_NAMES})
+    with av.open(str(tmp_path / "odd.mp4")) as container:
+        stream = container.streams.video[0]
+        assert (stream.codec_context.name, stream.width, stream.height) == ("h264", 62, 42)
+        assert sum(1 for _ in container.decode(stream)) == 2
+    with pytest.raises(InvalidParameter, match="fps"):
+        VideoRecorder(tmp_path / "x.mp4", fps=0.0)
 
 
 # ----------------------------------------------------------------------------- goldens

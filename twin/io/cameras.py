@@ -6,7 +6,8 @@ file are the ones the twin uses. (The twin and the virtual rig render their own 
 
 * ``opencv:0,1`` or ``opencv:URL_A,URL_B``: two ``cv2.VideoCapture`` devices (``cam_xz``,
   ``cam_yz``), fixed exposure and white balance where the driver allows, frame timestamps;
-* ``file:PATH.mp4``: a side-by-side recording (``cameras.mp4`` of a run: ``cam_xz`` left);
+* ``file:PATH.mp4``: a side-by-side recording (``cameras.mp4`` of a run: ``cam_xz`` left; its
+  labels and tip ring are light grey and green, which the tracker ignores);
 * ``png:DIR``: the PNG frames of ``--save-frames`` (``cam_xz_000000.png`` ...).
 * ``rendered``: none here: the backend brings its own rendered frames (virtual rig).
 

@@ -153,9 +153,16 @@ class RowSink(Protocol):
 
 
 class FrameSink(Protocol):
-    """Where camera frames go as they arrive (a video writer)."""
+    """Where camera frames go as they arrive (a video writer), with their time and the
+    sensor's measurement of them (None without a sensor)."""
 
-    def write(self, frames: Mapping[str, NDArray[Any]]) -> None: ...
+    def write(
+        self,
+        frames: Mapping[str, NDArray[Any]],
+        *,
+        t_s: float | None = None,
+        measurement: TipMeasurement | None = None,
+    ) -> None: ...
 
 
 @dataclass
@@ -286,10 +293,10 @@ def run_loop(
             sample = backend.read()
             mode = resolve_progress(progress)
             for index in progress_periods(n_periods + 1, period_s, mode, description):
-                if sample.frames:
-                    for sink in sinks:
-                        sink.write(sample.frames)
                 measurement = None if sensor is None else sensor.measure(sample)
+                if sample.frames:  # with the tracker's measurement of them, for the video
+                    for sink in sinks:
+                        sink.write(sample.frames, t_s=sample.t_s, measurement=measurement)
                 measured_k = sample.temperatures_k
                 estimate_k = observer.temperature_k
                 seen_k = estimate_k if measured_k is None else measured_k

@@ -75,7 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         nargs=3,
         default=None,
         metavar=("DX", "DY", "DZ"),
-        help="wanted tip direction (two or more segments)",
+        help="wanted tip direction (two or more segments; default: free)",
     )
     p.add_argument(
         "--segments", type=int, default=1, help="independently bent segments (default 1)"

@@ -154,9 +154,21 @@ def _plot(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else recorded.path.parent
     out.mkdir(parents=True, exist_ok=True)
     title = str(recorded.attrs.get("scenario", recorded.path.parent.name))
-    paths = plot_run(recorded.data, out, title)
+    try:  # the run's metrics and guard limit, drawn on the plots when its summary is there
+        summary = json.loads((recorded.path.parent / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = {}
+    guard = summary.get("safety_events") if isinstance(summary, dict) else None
+    limit_c = guard.get("temperature_limit_c") if isinstance(guard, dict) else None
+    paths = plot_run(recorded.data, out, title, temperature_limit_c=limit_c)
     if recorded.has("theta_ref_deg"):
-        paths += plot_tracking(recorded.data, out, title, recorded.params.tube.length_m)
+        paths += plot_tracking(
+            recorded.data,
+            out,
+            title,
+            recorded.params.tube.length_m,
+            metrics=summary if isinstance(summary, dict) else None,
+        )
     for p in paths:
         print(f"wrote {p}")
     return 0
@@ -172,8 +184,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="run folder (default: runs/<scenario>-<time>)")
     p.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
     p.add_argument("--seed", type=int, default=0, help="seed of the tendon scatter")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
-    p.add_argument("--current", type=float, default=None, help="pulse current [A]")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="simulated time [s] (default: the scenario's, e.g. step 60, circle 124)",
+    )
+    p.add_argument(
+        "--current",
+        type=float,
+        default=None,
+        help="pulse current [A] (default: the scenario's, 0.28 slow, 0.30 fast)",
+    )
     p.add_argument("--input", default=None, help="open-loop duty CSV: t_s, xz+, xz-, yz+, yz-")
     p.add_argument("--no-scatter", action="store_true", help="four identical tendons")
     p.add_argument(
@@ -185,7 +207,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--controller", default=None, help="closed loop: pi (default), pid, pid-thesis, off"
     )
     p.add_argument(
-        "--sensor", choices=sensor_names(), default=None, help="closed loop: tip sensor (camera)"
+        "--sensor",
+        choices=sensor_names(),
+        default=None,
+        help="closed loop: tip sensor (default: camera)",
     )
     p.add_argument(
         "--camera-rate",
@@ -197,8 +222,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--save-frames", action="store_true", help="closed loop: PNG frames per view in frames/"
     )
-    p.add_argument("--theta", type=float, default=None, help="step/circle: theta reference [deg]")
-    p.add_argument("--phi", type=float, default=None, help="step: phi reference [deg]")
+    p.add_argument(
+        "--theta",
+        type=float,
+        default=None,
+        help="step/circle: theta reference [deg] (default: the scenario's, step 60, circle 45)",
+    )
+    p.add_argument(
+        "--phi", type=float, default=None, help="step: phi reference [deg] (default: 45)"
+    )
     p.add_argument("--file", default=None, help="waypoints CSV: t_s, theta_deg, phi_deg")
     p.add_argument(
         "--points", default=None, help="ablation-path CSV: x_m, y_m, z_m[, dwell_s] (base frame)"
