@@ -29,9 +29,43 @@ L = PARAMS.tube.length_m
 A = PARAMS.tendon.offset_m
 
 
-def test_committed_xml_equals_builder_output():
-    assert CATHETER_XML.read_text() == catheter_xml(PARAMS), "run `catheter-twin model build`"
-    assert SCENE_XML.read_text() == scene_xml(PARAMS), "run `catheter-twin model build`"
+def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Every numeric array of a compiled model (what the simulator sees)."""
+    out = {}
+    for name in dir(model):
+        if name.startswith("_"):
+            continue
+        value = getattr(model, name, None)
+        if isinstance(value, np.ndarray) and value.dtype != object:
+            out[name] = value
+    return out
+
+
+@pytest.mark.parametrize(
+    ("path", "make"),
+    [(CATHETER_XML, catheter_xml), (SCENE_XML, scene_xml)],
+    ids=["catheter", "scene"],
+)
+def test_committed_xml_compiles_to_the_builder_model(path, make, tmp_path):
+    """The committed files and the builder's output compile to the same model (every array equal).
+
+    Compared as compiled models, not as text: MuJoCo releases write the same model differently
+    (4.1 moves ``mass="0"`` into the default class), which is no change for a user.
+    """
+    committed = _model_arrays(mujoco.MjModel.from_xml_path(str(path)))
+    (tmp_path / CATHETER_XML.name).write_text(catheter_xml(PARAMS))  # the scene includes it
+    (tmp_path / path.name).write_text(make(PARAMS))
+    built = _model_arrays(mujoco.MjModel.from_xml_path(str(tmp_path / path.name)))
+    assert committed.keys() == built.keys()
+    differ = [k for k in built if not np.array_equal(committed[k], built[k], equal_nan=True)]
+    assert not differ, f"{path.name} differs in {differ}: run `catheter-twin model build`"
+
+
+def test_the_model_comparison_sees_a_changed_parameter():
+    changed = PARAMS.replace(tube=PARAMS.tube.replace(length_m=PARAMS.tube.length_m * 1.01))
+    a = _model_arrays(mujoco.MjModel.from_xml_string(catheter_xml(PARAMS)))
+    b = _model_arrays(mujoco.MjModel.from_xml_string(catheter_xml(changed)))
+    assert any(not np.array_equal(a[k], b[k], equal_nan=True) for k in a)
 
 
 GOLDEN_COUNTS = {

@@ -10,7 +10,7 @@
 
   <default>
     <default class="visual">
-      <geom type="capsule" contype="0" conaffinity="0" group="1" material="catheter_white"/>
+      <geom type="capsule" contype="0" conaffinity="0" group="1" mass="0" material="catheter_white"/>
     </default>
     <default class="bend">
       <joint stiffness="0.0301667" damping="0.000301667"/>
@@ -40,8 +40,8 @@
       <site name="base" class="frame_site"/>
       <body name="link_00">
         <inertial pos="0 0 0.00165" mass="1.221e-05" diaginertia="1.13485e-11 1.13485e-11 5.35848e-13"/>
-        <geom name="tube_00" class="visual" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0" mass="0"/>
-        <geom name="body_00" class="visual" size="0.0015 0.00165" pos="0 0 0.00165" quat="0 1 0 0" mass="0"/>
+        <geom name="tube_00" class="visual" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0"/>
+        <geom name="body_00" class="visual" size="0.0015 0.00165" pos="0 0 0.00165" quat="0 1 0 0"/>
         <site name="xz+_00a" class="tendon_site" pos="0.0012 0 0"/>
         <site name="xz+_00b" class="tendon_site" pos="0.0012 0 0.00317422"/>
         <site name="xz-_00a" class="tendon_site" pos="-0.0012 0 0"/>
@@ -54,8 +54,8 @@
           <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
           <joint name="bend_xz_01" class="bend" axis="0 1 0"/>
           <joint name="bend_yz_01" class="bend" axis="-1 0 0"/>
-          <geom name="tube_01" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-          <geom name="body_01" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+          <geom name="tube_01" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+          <geom name="body_01" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
           <site name="xz+_01a" class="tendon_site" pos="0.0012 0 0.000125779"/>
           <site name="xz+_01b" class="tendon_site" pos="0.0012 0 0.00647422"/>
           <site name="xz-_01a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -68,8 +68,8 @@
             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
             <joint name="bend_yz_02" class="bend" axis="-1 0 0"/>
             <joint name="bend_xz_02" class="bend" axis="0 1 0"/>
-            <geom name="tube_02" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-            <geom name="body_02" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+            <geom name="tube_02" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+            <geom name="body_02" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
             <site name="xz+_02a" class="tendon_site" pos="0.0012 0 0.000125779"/>
             <site name="xz+_02b" class="tendon_site" pos="0.0012 0 0.00647422"/>
             <site name="xz-_02a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -82,8 +82,8 @@
               <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
               <joint name="bend_xz_03" class="bend" axis="0 1 0"/>
               <joint name="bend_yz_03" class="bend" axis="-1 0 0"/>
-              <geom name="tube_03" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-              <geom name="body_03" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+              <geom name="tube_03" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+              <geom name="body_03" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
               <site name="xz+_03a" class="tendon_site" pos="0.0012 0 0.000125779"/>
               <site name="xz+_03b" class="tendon_site" pos="0.0012 0 0.00647422"/>
               <site name="xz-_03a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -96,8 +96,8 @@
                 <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                 <joint name="bend_yz_04" class="bend" axis="-1 0 0"/>
                 <joint name="bend_xz_04" class="bend" axis="0 1 0"/>
-                <geom name="tube_04" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                <geom name="body_04" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                <geom name="tube_04" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                <geom name="body_04" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                 <site name="xz+_04a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                 <site name="xz+_04b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                 <site name="xz-_04a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -110,8 +110,8 @@
                   <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                   <joint name="bend_xz_05" class="bend" axis="0 1 0"/>
                   <joint name="bend_yz_05" class="bend" axis="-1 0 0"/>
-                  <geom name="tube_05" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                  <geom name="body_05" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                  <geom name="tube_05" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                  <geom name="body_05" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                   <site name="xz+_05a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                   <site name="xz+_05b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                   <site name="xz-_05a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -124,8 +124,8 @@
                     <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                     <joint name="bend_yz_06" class="bend" axis="-1 0 0"/>
                     <joint name="bend_xz_06" class="bend" axis="0 1 0"/>
-                    <geom name="tube_06" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                    <geom name="body_06" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                    <geom name="tube_06" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                    <geom name="body_06" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                     <site name="xz+_06a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                     <site name="xz+_06b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                     <site name="xz-_06a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -138,8 +138,8 @@
                       <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                       <joint name="bend_xz_07" class="bend" axis="0 1 0"/>
                       <joint name="bend_yz_07" class="bend" axis="-1 0 0"/>
-                      <geom name="tube_07" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                      <geom name="body_07" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                      <geom name="tube_07" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                      <geom name="body_07" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                       <site name="xz+_07a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                       <site name="xz+_07b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                       <site name="xz-_07a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -152,8 +152,8 @@
                         <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                         <joint name="bend_yz_08" class="bend" axis="-1 0 0"/>
                         <joint name="bend_xz_08" class="bend" axis="0 1 0"/>
-                        <geom name="tube_08" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                        <geom name="body_08" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                        <geom name="tube_08" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                        <geom name="body_08" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                         <site name="xz+_08a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                         <site name="xz+_08b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                         <site name="xz-_08a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -166,8 +166,8 @@
                           <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                           <joint name="bend_xz_09" class="bend" axis="0 1 0"/>
                           <joint name="bend_yz_09" class="bend" axis="-1 0 0"/>
-                          <geom name="tube_09" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                          <geom name="body_09" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                          <geom name="tube_09" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                          <geom name="body_09" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                           <site name="xz+_09a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                           <site name="xz+_09b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                           <site name="xz-_09a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -180,8 +180,8 @@
                             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                             <joint name="bend_yz_10" class="bend" axis="-1 0 0"/>
                             <joint name="bend_xz_10" class="bend" axis="0 1 0"/>
-                            <geom name="tube_10" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                            <geom name="body_10" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                            <geom name="tube_10" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                            <geom name="body_10" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                             <site name="xz+_10a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                             <site name="xz+_10b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                             <site name="xz-_10a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -194,8 +194,8 @@
                               <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                               <joint name="bend_xz_11" class="bend" axis="0 1 0"/>
                               <joint name="bend_yz_11" class="bend" axis="-1 0 0"/>
-                              <geom name="tube_11" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                              <geom name="body_11" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                              <geom name="tube_11" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                              <geom name="body_11" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                               <site name="xz+_11a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                               <site name="xz+_11b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                               <site name="xz-_11a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -208,8 +208,8 @@
                                 <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                 <joint name="bend_yz_12" class="bend" axis="-1 0 0"/>
                                 <joint name="bend_xz_12" class="bend" axis="0 1 0"/>
-                                <geom name="tube_12" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                <geom name="body_12" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                <geom name="tube_12" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                <geom name="body_12" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                 <site name="xz+_12a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                 <site name="xz+_12b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                 <site name="xz-_12a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -222,8 +222,8 @@
                                   <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                   <joint name="bend_xz_13" class="bend" axis="0 1 0"/>
                                   <joint name="bend_yz_13" class="bend" axis="-1 0 0"/>
-                                  <geom name="tube_13" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                  <geom name="body_13" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                  <geom name="tube_13" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                  <geom name="body_13" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                   <site name="xz+_13a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                   <site name="xz+_13b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                   <site name="xz-_13a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -236,8 +236,8 @@
                                     <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                     <joint name="bend_yz_14" class="bend" axis="-1 0 0"/>
                                     <joint name="bend_xz_14" class="bend" axis="0 1 0"/>
-                                    <geom name="tube_14" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                    <geom name="body_14" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                    <geom name="tube_14" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                    <geom name="body_14" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                     <site name="xz+_14a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                     <site name="xz+_14b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                     <site name="xz-_14a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -250,8 +250,8 @@
                                       <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                       <joint name="bend_xz_15" class="bend" axis="0 1 0"/>
                                       <joint name="bend_yz_15" class="bend" axis="-1 0 0"/>
-                                      <geom name="tube_15" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                      <geom name="body_15" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                      <geom name="tube_15" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                      <geom name="body_15" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                       <site name="xz+_15a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                       <site name="xz+_15b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                       <site name="xz-_15a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -264,8 +264,8 @@
                                         <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                         <joint name="bend_yz_16" class="bend" axis="-1 0 0"/>
                                         <joint name="bend_xz_16" class="bend" axis="0 1 0"/>
-                                        <geom name="tube_16" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                        <geom name="body_16" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                        <geom name="tube_16" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                        <geom name="body_16" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                         <site name="xz+_16a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                         <site name="xz+_16b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                         <site name="xz-_16a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -278,8 +278,8 @@
                                           <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                           <joint name="bend_xz_17" class="bend" axis="0 1 0"/>
                                           <joint name="bend_yz_17" class="bend" axis="-1 0 0"/>
-                                          <geom name="tube_17" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                          <geom name="body_17" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                          <geom name="tube_17" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                          <geom name="body_17" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                           <site name="xz+_17a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                           <site name="xz+_17b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                           <site name="xz-_17a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -292,8 +292,8 @@
                                             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                             <joint name="bend_yz_18" class="bend" axis="-1 0 0"/>
                                             <joint name="bend_xz_18" class="bend" axis="0 1 0"/>
-                                            <geom name="tube_18" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                            <geom name="body_18" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                            <geom name="tube_18" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                            <geom name="body_18" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                             <site name="xz+_18a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                             <site name="xz+_18b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                             <site name="xz-_18a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -306,8 +306,8 @@
                                               <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                               <joint name="bend_xz_19" class="bend" axis="0 1 0"/>
                                               <joint name="bend_yz_19" class="bend" axis="-1 0 0"/>
-                                              <geom name="tube_19" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
-                                              <geom name="body_19" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0" mass="0"/>
+                                              <geom name="tube_19" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
+                                              <geom name="body_19" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                               <site name="xz+_19a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                               <site name="xz+_19b" class="tendon_site" pos="0.0012 0 0.00647422"/>
                                               <site name="xz-_19a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
@@ -320,9 +320,9 @@
                                                 <inertial pos="0 0 0.00165" mass="1.221e-05" diaginertia="1.13485e-11 1.13485e-11 5.35848e-13"/>
                                                 <joint name="bend_yz_20" class="bend" axis="-1 0 0"/>
                                                 <joint name="bend_xz_20" class="bend" axis="0 1 0"/>
-                                                <geom name="tube_20" class="visual" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0" mass="0"/>
-                                                <geom name="body_20" class="visual" size="0.0015 5e-05" pos="0 0 5e-05" quat="0 1 0 0" mass="0"/>
-                                                <geom name="tip_marker" class="visual" size="0.0017" pos="0 0 0.0033" type="sphere" mass="0" material="marker_black"/>
+                                                <geom name="tube_20" class="visual" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0"/>
+                                                <geom name="body_20" class="visual" size="0.0015 5e-05" pos="0 0 5e-05" quat="0 1 0 0"/>
+                                                <geom name="tip_marker" class="visual" size="0.0017" pos="0 0 0.0033" type="sphere" material="marker_black"/>
                                                 <site name="xz+_20a" class="tendon_site" pos="0.0012 0 0.000125779"/>
                                                 <site name="xz+_20b" class="tendon_site" pos="0.0012 0 0.0033"/>
                                                 <site name="xz-_20a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
