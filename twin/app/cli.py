@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "twin.app.commands.hrnn",
     "twin.app.commands.vision",
     "twin.app.commands.tune",
+    "twin.app.commands.identify",
     "twin.app.commands.ik",
     "twin.app.commands.hil",
     "twin.app.commands.bench",

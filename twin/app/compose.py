@@ -93,6 +93,7 @@ def run_on_twin(
     neurons: ThreePhaseNeurons | None = None,
     thermocouples: ThermocoupleSpec | None = None,
     guard: Any | None = None,
+    open_loop_sensor: str | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` on the twin and write its run folder; returns the summary.
 
@@ -111,11 +112,13 @@ def run_on_twin(
         neurons: The tendon material (default: the calibrated Flexinol material).
         thermocouples: Simulated thermocouples: the guard then sees their readings.
         guard: A :class:`twin.io.safety.SafetyGuard` (default: from ``params``).
+        open_loop_sensor: An open-loop scenario measured by this sensor all the same (the
+            identification experiments); closed-loop runs use ``sensor``.
     """
     if not scenario.closed_loop:
         if controller is not None:
             raise InvalidInput(f"{scenario.name} is an open-loop scenario: it takes no controller")
-        sensor = None
+        sensor = open_loop_sensor
     ctrl = build_controller(controller) if scenario.closed_loop else None
     if scenario.closed_loop and ctrl is None:
         raise InvalidInput(f"{scenario.name} is a closed-loop scenario: name a controller")
@@ -135,7 +138,7 @@ def run_on_twin(
         None if sensor is None else make_sensor(sensor, backend.calibration() if frames else None)
     )
     extra: dict[str, Any] = {}
-    if scenario.closed_loop:
+    if scenario.closed_loop or sensor is not None:
         extra = {"sensor": sensor, "camera_rate_hz": camera_rate_hz if frames else None}
     extra["backend"] = "twin"
     extra["thermocouples"] = thermocouples is not None

@@ -36,6 +36,7 @@ __all__ = [
     "SCENARIO_KINDS",
     "SCENARIO_OPTIONS",
     "register_scenario",
+    "duty_table_scenario",
     "scenario_names",
     "make_scenario",
     "step_scenario",
@@ -387,6 +388,29 @@ def pulse_scenario(
     )
 
 
+def duty_table_scenario(
+    times_s: np.ndarray, duties: np.ndarray, name: str, description: str
+) -> Scenario:
+    """Play duty rows (shape (rows, 4)) from their times on, each held until the next (ZOH); the
+    run lasts until the last row's time."""
+    times = np.asarray(times_s, dtype=float)
+    table = np.asarray(duties, dtype=float)
+    if times.ndim != 1 or table.shape != (len(times), 4) or len(times) < 2:
+        raise InvalidInput(f"{name}: duty table of (rows, 4) with >= 2 rows expected")
+    if np.any(np.diff(times) <= 0) or not np.all(np.isfinite(table)):
+        raise InvalidInput(f"{name}: times must increase and duties be finite")
+    if np.any(table < 0) or np.any(table > 1):
+        raise InvalidInput(f"{name}: duties must lie in [0, 1]")
+
+    def input_at(t: float) -> np.ndarray:
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        return table[i] if i >= 0 else np.zeros(4)
+
+    return Scenario(
+        name=name, duration_s=float(times[-1]), input_at=input_at, description=description
+    )
+
+
 def open_loop_scenario(path: Path, duration_s: float | None = None) -> Scenario:
     """Play a duty table: each row holds until the next (zero-order hold)."""
     times, duties = read_duty_csv(path)
@@ -395,17 +419,12 @@ def open_loop_scenario(path: Path, duration_s: float | None = None) -> Scenario:
         raise InvalidInput(
             f"duration {duration!r} s: must be positive (last row time or --duration)"
         )
-
-    def input_at(t: float) -> np.ndarray:
-        i = int(np.searchsorted(times, t, side="right")) - 1
-        return duties[i] if i >= 0 else np.zeros(4)
-
-    return Scenario(
-        name="open-loop",
-        duration_s=duration,
-        input_at=input_at,
-        description=f"duty table {path} ({len(times)} rows)",
+    if len(times) < 2:  # a single row holds for the whole run
+        times, duties = np.array([times[0], duration]), np.vstack([duties, duties])
+    scenario = duty_table_scenario(
+        times, duties, "open-loop", f"duty table {path} ({len(times)} rows)"
     )
+    return dataclasses.replace(scenario, duration_s=duration)
 
 
 def _needs(path: Path | None, option: str, columns: str, name: str) -> Path:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+from scipy.special import expit
 
 from twin.errors import InvalidInput, InvalidParameter
 from twin.params import TwinParams
@@ -51,6 +52,7 @@ __all__ = [
     "prestrained_fraction",
     "simulate_pair",
     "simulate_cycle",
+    "SeriesPairStepper",
 ]
 
 DEFAULT_MAX_TEMPERATURE_STEP_K = 0.05
@@ -256,11 +258,18 @@ def prestrained_fraction(neurons: ThreePhaseNeurons, prestrain: float) -> float:
     """
     if neurons.batch_shape != ():
         raise InvalidInput(f"prestrained_fraction: one network expected, got {neurons.shape}")
-    w2 = float(np.sum(neurons.weight**2))
-    wd2 = float(neurons.fixed_detwinned_weight**2)
-    if w2 <= 0 or neurons.transformation_strain <= 0:
+    return _prestrained_fraction(
+        float(np.sum(neurons.weight**2)),
+        float(neurons.fixed_detwinned_weight**2),
+        neurons.transformation_strain,
+        prestrain,
+    )
+
+
+def _prestrained_fraction(w2: float, wd2: float, eps_t: float, prestrain: float) -> float:
+    if w2 <= 0 or eps_t <= 0:
         return 1.0
-    return float(np.clip((prestrain / neurons.transformation_strain - wd2) / w2, 0.0, 1.0))
+    return float(np.clip((prestrain / eps_t - wd2) / w2, 0.0, 1.0))
 
 
 @dataclass(frozen=True)
@@ -527,3 +536,125 @@ def simulate_cycle(
     return simulate_pair(
         neurons_plus, neurons_minus, temperatures_plus_k, temperatures_minus_k, params, **kw
     ).theta_rad
+
+
+# --------------------------------------------------------------------------------------------
+# The fast series pair: identification's forward model, the HRNN controller's observer and search
+# --------------------------------------------------------------------------------------------
+
+
+class SeriesPairStepper:
+    """The series pair of :class:`AntagonisticPair` (3.62-3.71) for many steps per call.
+
+    Both tendons live in one network stacked along a tendon axis (``neurons`` of shape (2, n):
+    row 0 the + tendon, row 1 the - tendon), updated with the HRNN's unchecked fast path, and the
+    2x2 solve with its slack re-solve is done in Python floats: about 15 us a step for 2 x 400
+    neurons instead of ~220 us, with the same arithmetic as :meth:`AntagonisticPair.step`
+    (semi-implicit: neurons with sigma(k-1), then the solve). Inputs are not checked: the caller
+    (identification, the feed-forward controller) owns their validity.
+
+    Args:
+        neurons: Stacked neurons, shape (2, n).
+        geometry: Tube and tendon constants.
+        max_temperature_step_k: Largest temperature change per update in :meth:`advance`.
+    """
+
+    def __init__(
+        self,
+        neurons: ThreePhaseNeurons,
+        geometry: PairGeometry,
+        max_temperature_step_k: float = DEFAULT_MAX_TEMPERATURE_STEP_K,
+    ) -> None:
+        if neurons.batch_shape != (2,):
+            raise InvalidInput(
+                f"SeriesPairStepper: neurons of shape (2, n) expected, got {neurons.shape}"
+            )
+        if not (math.isfinite(max_temperature_step_k) and max_temperature_step_k > 0):
+            raise InvalidParameter(
+                f"max_temperature_step_k = {max_temperature_step_k!r}: must be finite and > 0"
+            )
+        self.neurons = neurons
+        self.geometry = geometry
+        self.max_temperature_step_k = float(max_temperature_step_k)
+        self.hrnn = ThreePhaseHRNN(neurons, "series")
+        self._inv_k = 1.0 / geometry.stiffness_pa
+        self._theta_per_pa = geometry.length_m / (geometry.stiffness_pa * geometry.offset_m)
+        self._s = np.zeros((2, 1))
+        self._t = np.zeros((2, 1))
+        self.sigma_plus_pa = 0.0
+        self.sigma_minus_pa = 0.0
+        self.temperature_plus_k = float("nan")
+        self.temperature_minus_k = float("nan")
+        self.theta_rad = 0.0
+
+    def install(self, temperature_plus_k: float, temperature_minus_k: float) -> float:
+        """Both tendons just taut at theta = 0 (:func:`prestrained_fraction`), solved once."""
+        nz = self.neurons
+        w2 = np.sum(nz.weight**2, axis=-1)
+        wd2 = np.broadcast_to(nz.fixed_detwinned_weight**2, (2,))
+        for row in (0, 1):
+            self.hrnn.f_m[row] = _prestrained_fraction(
+                float(w2[row]), float(wd2[row]), nz.transformation_strain, self.geometry.prestrain
+            )
+        t = np.array([temperature_plus_k, temperature_minus_k], dtype=float)
+        self.hrnn.f_a[...] = expit(nz.chi_a_per_k * (t[:, None] - nz.temperature_f_k))  # (3.13)
+        self.temperature_plus_k, self.temperature_minus_k = float(t[0]), float(t[1])
+        return self._solve()
+
+    def _solve(self) -> float:
+        c, x = self.hrnn.linearisation_unchecked()
+        cp, cm = c.tolist()
+        xp, xm = x.tolist()
+        inv_k, eps_p = self._inv_k, self.geometry.prestrain
+        a11, a22 = cp + inv_k, cm + inv_k
+        b1, b2 = eps_p - xp, eps_p - xm
+        det = a11 * a22 - inv_k * inv_k
+        sp = (b1 * a22 + inv_k * b2) / det
+        sm = (a11 * b2 + inv_k * b1) / det
+        if not (sp >= 0.0 and sm >= 0.0):  # slack: the same four patterns as solve_series_pair
+            sp_alone, sm_alone = b1 / a11, b2 / a22
+            if sp_alone >= 0.0 and b2 + inv_k * sp_alone <= 0.0:
+                sp, sm = sp_alone, 0.0
+            elif sm_alone >= 0.0 and b1 + inv_k * sm_alone <= 0.0:
+                sp, sm = 0.0, sm_alone
+            else:
+                sp, sm = 0.0, 0.0
+        self.sigma_plus_pa, self.sigma_minus_pa = sp, sm
+        self.theta_rad = self._theta_per_pa * (sp - sm)
+        return self.theta_rad
+
+    def step(self, temperature_plus_k: float, temperature_minus_k: float) -> float:
+        """One update (neurons at sigma(k-1) and the new temperatures) and the solve; theta [rad]."""
+        s, t = self._s, self._t
+        s[0, 0], s[1, 0] = self.sigma_plus_pa, self.sigma_minus_pa
+        t[0, 0], t[1, 0] = temperature_plus_k, temperature_minus_k
+        self.hrnn.advance_unchecked(s, t)
+        self.temperature_plus_k, self.temperature_minus_k = temperature_plus_k, temperature_minus_k
+        return self._solve()
+
+    def advance(self, temperature_plus_k: float, temperature_minus_k: float) -> float:
+        """:meth:`AntagonisticPair.advance`: equal sub-steps of at most the temperature step."""
+        t0p, t0m = self.temperature_plus_k, self.temperature_minus_k
+        dp, dm = temperature_plus_k - t0p, temperature_minus_k - t0m
+        n = max(1, math.ceil(max(abs(dp), abs(dm)) / self.max_temperature_step_k - 1e-9))
+        for k in range(1, n + 1):
+            f = k / n
+            self.step(t0p + dp * f, t0m + dm * f)
+        return self.theta_rad
+
+    def get_state(self) -> tuple[np.ndarray, float, float, float, float]:
+        """(f_M+ and f_A of both tendons, sigma+, sigma-, T+, T-): a look-ahead's start."""
+        return (
+            self.hrnn.phase_view().copy(),
+            self.sigma_plus_pa,
+            self.sigma_minus_pa,
+            self.temperature_plus_k,
+            self.temperature_minus_k,
+        )
+
+    def set_state(self, state: tuple[np.ndarray, float, float, float, float]) -> None:
+        phases, sp, sm, tp, tm = state
+        self.hrnn.phase_view()[...] = phases
+        self.sigma_plus_pa, self.sigma_minus_pa = sp, sm
+        self.temperature_plus_k, self.temperature_minus_k = tp, tm
+        self.theta_rad = self._theta_per_pa * (sp - sm)
