@@ -6,7 +6,12 @@ Built in:
     ``pi``, ``pid``: twin-tuned gains (``controllers.pid.TWIN_TUNED_GAINS``, found with
         ``controllers.pid.tune``).
 
-Other modules add theirs with :func:`register` (e.g. the HRNN feed-forward controller), so the
+    ``hrnn-ff``, ``hrnn-ff+pi``: the thesis' HRNN feed-forward controller (section 4.3), alone or
+        with the twin-tuned PI on the measured residual (``controllers.hrnn_ff``); they need the
+        identified plane models (``models=``) and the thermal parameters (``thermal=``), which the
+        command line loads.
+
+Other modules add theirs with :func:`register`; factories import their module when called, so the
 registry never imports a controller it is not asked for.
 
 Example:
@@ -97,6 +102,27 @@ def _pid_factory(name: str, default_gains: Callable[[], PidGains]) -> Controller
     return factory
 
 
+def _hrnn_factory(name: str, residual: bool) -> ControllerFactory:
+    def factory(models: object = None, thermal: object = None, **options: object) -> Controller:
+        if models is None or thermal is None:
+            raise InvalidParameter(
+                f"{name} needs the identified plane models (models=) and the thermal parameters "
+                "(thermal=); make the models with: catheter-twin identify --plane xz|yz"
+            )
+        from controllers.hrnn_ff import HrnnFeedForwardController, default_residual_gains
+
+        gains = default_residual_gains() if residual else None
+        return HrnnFeedForwardController(
+            models,  # type: ignore[arg-type]
+            thermal,  # type: ignore[arg-type]
+            residual_gains=gains,
+            name=name,
+            **options,  # type: ignore[arg-type]
+        )
+
+    return factory
+
+
 register("off", lambda: ZeroController(), "zero duty on every tendon")
 register(
     "pid-thesis",
@@ -106,4 +132,14 @@ register(
 register("pi", _pid_factory("pi", lambda: TWIN_TUNED_GAINS["pi"]), "decoupled PI, twin-tuned gains")
 register(
     "pid", _pid_factory("pid", lambda: TWIN_TUNED_GAINS["pid"]), "decoupled PID, twin-tuned gains"
+)
+register(
+    "hrnn-ff",
+    _hrnn_factory("hrnn-ff", residual=False),
+    "thesis 4.3 HRNN feed-forward (pseudoinverse of identified plane models), no feedback",
+)
+register(
+    "hrnn-ff+pi",
+    _hrnn_factory("hrnn-ff+pi", residual=True),
+    "HRNN feed-forward plus the twin-tuned PI on the measured residual",
 )

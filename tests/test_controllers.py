@@ -21,6 +21,11 @@ from twin.measurement import Reference, TipMeasurement
 
 CONTROLLERS_DIR = Path(controllers.__file__).parent
 ALLOWED_TWIN = {"twin.measurement", "twin.kinematics", "twin.params", "twin.errors"}
+# the HRNN feed-forward controller runs the pure models (thesis 4.3): the networks, the pair
+# scheme and the thermal model; never the simulator
+ALLOWED_PURE_MODELS = {
+    "hrnn_ff.py": {"twin.sma.identify", "twin.sma.pcb", "twin.thermal.twolag"},
+}
 
 
 def _imports(path: Path) -> set[str]:
@@ -39,8 +44,9 @@ def _imports(path: Path) -> set[str]:
 
 def test_controllers_import_only_the_allowed_twin_modules():
     for path in sorted(CONTROLLERS_DIR.glob("*.py")):
-        bad = {n for n in _imports(path) if n.startswith("twin.") and n not in ALLOWED_TWIN}
-        assert not bad, f"{path.name} imports {sorted(bad)}; allowed: {sorted(ALLOWED_TWIN)}"
+        allowed = ALLOWED_TWIN | ALLOWED_PURE_MODELS.get(path.name, set())
+        bad = {n for n in _imports(path) if n.startswith("twin.") and n not in allowed}
+        assert not bad, f"{path.name} imports {sorted(bad)}; allowed: {sorted(allowed)}"
 
 
 def test_importing_every_controller_module_loads_no_simulator():

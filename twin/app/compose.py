@@ -40,11 +40,31 @@ DEFAULT_CAMERA_RATE_HZ = 5.0
 """The thesis' vision rate; docs/decisions.md has the cost measurement behind the default."""
 
 
-def build_controller(controller: Any) -> Any:
-    """A controller object from a registry name, or the object itself."""
+HRNN_MODELS_HELP = (
+    "hrnn-* controllers: folder with hrnn_xz.npz, hrnn_yz.npz (catheter-twin identify); "
+    "default: the packaged models"
+)
+
+
+def build_controller(
+    controller: Any, params: TwinParams | None = None, hrnn_models: Path | None = None
+) -> Any:
+    """A controller object from a registry name, or the object itself.
+
+    The HRNN feed-forward controllers (``hrnn-*``) get the identified plane models
+    (:func:`twin.app.identify.load_plane_models`: ``hrnn_models`` or the packaged ones) and the
+    thermal parameters of ``params``.
+    """
     if isinstance(controller, str):
         from controllers.registry import make_controller
 
+        if controller.startswith("hrnn-"):
+            from twin.app.identify import load_plane_models
+            from twin.params import load_params
+
+            p = params if params is not None else load_params()
+            models = load_plane_models(p, hrnn_models)
+            return make_controller(controller, models=models, thermal=p.thermal)
         return make_controller(controller)
     return controller
 
@@ -94,6 +114,7 @@ def run_on_twin(
     thermocouples: ThermocoupleSpec | None = None,
     guard: Any | None = None,
     open_loop_sensor: str | None = None,
+    hrnn_models: Path | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` on the twin and write its run folder; returns the summary.
 
@@ -114,12 +135,13 @@ def run_on_twin(
         guard: A :class:`twin.io.safety.SafetyGuard` (default: from ``params``).
         open_loop_sensor: An open-loop scenario measured by this sensor all the same (the
             identification experiments); closed-loop runs use ``sensor``.
+        hrnn_models: Folder of the identified plane models for ``hrnn-*`` controllers.
     """
     if not scenario.closed_loop:
         if controller is not None:
             raise InvalidInput(f"{scenario.name} is an open-loop scenario: it takes no controller")
         sensor = open_loop_sensor
-    ctrl = build_controller(controller) if scenario.closed_loop else None
+    ctrl = build_controller(controller, params, hrnn_models) if scenario.closed_loop else None
     if scenario.closed_loop and ctrl is None:
         raise InvalidInput(f"{scenario.name} is a closed-loop scenario: name a controller")
     if sensor is not None and not (np.isfinite(camera_rate_hz) and 0 < camera_rate_hz <= 60):
@@ -166,6 +188,7 @@ def replay_run(
     controller: Any | None = None,
     sensor: str = "truth",
     progress: bool | None = None,
+    hrnn_models: Path | None = None,
 ) -> dict[str, Any]:
     """Play a recorded closed-loop run back through the loop with ``controller``.
 
@@ -186,7 +209,7 @@ def replay_run(
     name = controller if controller is not None else str(recorded.attrs.get("controller", ""))
     if not name:
         raise InvalidInput(f"{log_path}: no recorded controller; name one with --controller")
-    ctrl = build_controller(name)
+    ctrl = build_controller(name, params, hrnn_models)
     backend = ReplayBackend(recorded, deliver=sensor_entry(sensor).needs)
     calibration = None
     if backend.deliver == "frames":

@@ -92,6 +92,7 @@ def run_hil(
     limits: FaultLimits | None = None,
     guard: SafetyGuard | None = None,
     progress: bool | None = None,
+    hrnn_models: Path | None = None,
 ) -> dict[str, Any]:
     """Run ``scenario`` in real time on a rig; returns the summary (FaultError on a fault).
 
@@ -100,6 +101,7 @@ def run_hil(
         params: The parameters (guard limits, observer, log attributes).
         out_dir: The run folder.
         controller: A controller object or registry name.
+        hrnn_models: Folder of the identified plane models for ``hrnn-*`` controllers.
         io: ``virtual`` (needs ``rig``), ``nidaqmx`` or ``replay`` (pass ``backend``).
         rig: ``HOST:PORT`` of the virtual rig.
         sensor: ``camera`` (the tracker on the rig's frames) or ``truth`` (the rig's tip sensor).
@@ -117,7 +119,7 @@ def run_hil(
         if io != "virtual":
             raise InvalidInput(f"--io {io} needs its backend (a channel map or a log)")
         backend = _virtual_backend(rig, seed, params)
-    ctrl = build_controller(controller)
+    ctrl = build_controller(controller, params, hrnn_models)
     guard = guard or SafetyGuard.from_params(params)
     calibration = None
     camera_rate = None

@@ -545,4 +545,5 @@ def load_pair_model(path: str | Path, plane: str | None = None) -> PairModel:
         geometry = PairGeometry(**meta["geometry"])
     except (KeyError, TypeError, InvalidParameter) as exc:
         raise DataFileError(f"{path}: bad geometry in the metadata ({exc})") from None
-    return PairModel(str(meta["plane"]), neurons, geometry, meta)
+    kept = {k: v for k, v in meta.items() if k not in ("schema", "schema_version", "units")}
+    return PairModel(str(meta["plane"]), neurons, geometry, kept)

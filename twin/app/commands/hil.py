@@ -11,6 +11,7 @@ import json
 import sys
 from pathlib import Path
 
+from twin.app.compose import HRNN_MODELS_HELP
 from twin.app.hil import IO_KINDS, run_hil
 from twin.errors import FaultError, InvalidInput
 from twin.params import load_params
@@ -103,6 +104,7 @@ def _hil_replay(args: argparse.Namespace) -> int:
             io="replay",
             sensor=args.sensor,
             backend=backend,
+            hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
         )
     except FaultError as fault:
         print(f"catheter-twin: fault: {fault.reason} (log in {out})", file=sys.stderr)
@@ -159,6 +161,7 @@ def _hil(args: argparse.Namespace) -> int:
             sensor=args.sensor,
             seed=args.seed,
             backend=backend,
+            hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
         )
     except FaultError as fault:
         print(
@@ -235,7 +238,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="rendered (the rig's own), opencv:A,B (two webcams), file:PATH.mp4 or png:DIR",
     )
     h.add_argument("--sensor", choices=sensor_names(), default="camera", help="tip sensor")
-    h.add_argument("--controller", default="pi", help="controller (default pi)")
+    h.add_argument(
+        "--controller", default="pi", help="pi (default), pid, pid-thesis, hrnn-ff, hrnn-ff+pi, off"
+    )
+    h.add_argument("--hrnn-models", default=None, metavar="DIR", help=HRNN_MODELS_HELP)
     h.add_argument(
         "--theta",
         type=float,

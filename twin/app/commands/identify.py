@@ -37,7 +37,12 @@ def _identify(args: argparse.Namespace) -> int:
     if not out.parent.exists():
         raise InvalidInput(f"--out {out}: folder {out.parent} does not exist")
     params = load_params(args.params)
-    plan = IdentificationPlan(hold_s=args.hold)
+    plan = IdentificationPlan(
+        step_duty=args.step_duty,
+        hold_s=args.hold,
+        rest_s=args.rest,
+        test_period_s=args.test_period,
+    )
     logs = None
     if args.from_log:
         logs = {"train": Path(args.from_log)}
@@ -109,6 +114,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("--seed", type=int, default=0, help="the twin's tendon scatter seed")
     p.add_argument("--hold", type=float, default=6.0, help="time at each staircase level [s]")
+    p.add_argument("--step-duty", type=float, default=0.1, help="staircase duty step")
+    p.add_argument("--rest", type=float, default=20.0, help="rest at zero duty [s]")
+    p.add_argument(
+        "--test-period", type=float, default=60.0, help="period of the raised-cosine test [s]"
+    )
     p.add_argument("--neurons", type=int, default=200, help="transforming neurons per tendon")
     p.add_argument("--epochs", type=int, default=18, help="Levenberg-Marquardt epochs (most)")
     p.add_argument("--fit-seed", type=int, default=0, help="seed of the neuron draws")

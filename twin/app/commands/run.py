@@ -14,7 +14,12 @@ from typing import Any
 
 from twin.app import targeting  # noqa: F401  (registers the ablation-path scenario)
 from twin.app.checks import check_duration, check_seed
-from twin.app.compose import DEFAULT_CAMERA_RATE_HZ, replay_run, run_on_twin
+from twin.app.compose import (
+    DEFAULT_CAMERA_RATE_HZ,
+    HRNN_MODELS_HELP,
+    replay_run,
+    run_on_twin,
+)
 from twin.errors import InvalidInput
 from twin.params import load_params
 from twin.records.log import check_writable, jsonable
@@ -119,6 +124,7 @@ def _run(args: argparse.Namespace) -> int:
             realism=args.realism,
             save_frames=args.save_frames,
             seed=args.seed,
+            hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
         )
     else:
         summary = run_on_twin(scenario, params, out, None, sensor=None, seed=args.seed)
@@ -133,7 +139,13 @@ def _run(args: argparse.Namespace) -> int:
 
 def _replay(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_run_dir("replay")
-    summary = replay_run(Path(args.log), out, controller=args.controller, sensor=args.sensor)
+    summary = replay_run(
+        Path(args.log),
+        out,
+        controller=args.controller,
+        sensor=args.sensor,
+        hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
+    )
     if args.json:
         print(json.dumps(jsonable(summary)))
     else:
@@ -204,8 +216,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="render nothing (closed loop: same as --sensor truth; open loop never renders)",
     )
     p.add_argument(
-        "--controller", default=None, help="closed loop: pi (default), pid, pid-thesis, off"
+        "--controller",
+        default=None,
+        help="closed loop: pi (default), pid, pid-thesis, hrnn-ff, hrnn-ff+pi, off",
     )
+    p.add_argument("--hrnn-models", default=None, metavar="DIR", help=HRNN_MODELS_HELP)
     p.add_argument(
         "--sensor",
         choices=sensor_names(),
@@ -241,6 +256,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("replay", help="play a recorded run back through the loop with a controller")
     r.add_argument("log", help="the recorded log.h5")
     r.add_argument("--controller", default=None, help="controller (default: the recorded one)")
+    r.add_argument("--hrnn-models", default=None, metavar="DIR", help=HRNN_MODELS_HELP)
     r.add_argument(
         "--sensor",
         choices=sensor_names(),

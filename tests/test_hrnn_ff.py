@@ -1,0 +1,148 @@
+"""The HRNN feed-forward controller (thesis 4.3): the algorithm on its own model as the plant,
+the dead zone, real-time bounds, its wiring into the command line."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.hrnn_ff import FeedForwardSettings, HrnnFeedForwardController, PlaneFeedForward
+from controllers.registry import make_controller
+from twin.app.cli import main
+from twin.errors import InvalidParameter
+from twin.measurement import Reference, TipMeasurement
+from twin.params import load_params
+from twin.sma.identify import PairModel, save_pair_model
+from twin.sma.material import load_material
+from twin.sma.pcb import PairGeometry
+from twin.thermal.twolag import TwoLagThermal
+
+PARAMS = load_params()
+TS = 0.02
+
+
+@pytest.fixture(scope="module")
+def wire_model() -> PairModel:
+    """The default wire as both tendons of the xz pair: the model is the plant (thesis 4.4)."""
+    return PairModel("xz", load_material().stacked(2), PairGeometry.from_params(PARAMS))
+
+
+def _close_on_model(model: PairModel, ff: PlaneFeedForward, theta_ref_deg, seconds: float):  # type: ignore[no-untyped-def]
+    """Drive the model itself (the plant) with the controller's duties through 2.22."""
+    ambient = PARAMS.thermal.ambient_temperature_k
+    plant = model.stepper()
+    plant.install(ambient, ambient)
+    thermal = TwoLagThermal(PARAMS.thermal, 2)
+    theta, duty = [], []
+    for k in range(round(seconds / TS)):
+        u = ff.update(k * TS, math.radians(theta_ref_deg(k * TS)))
+        duty.append(u)
+        theta.append(plant.theta_rad)
+        thermal.step_duty(u, TS)
+        plant.advance(*(float(v) for v in thermal.temperature_k))
+    return np.arange(len(theta)) * TS, np.degrees(theta), np.array(duty)
+
+
+def test_step_on_its_own_model_meets_the_thesis_figures(wire_model):
+    """Thesis 4.4.1 (model as plant): rise about 7.5 s, no overshoot, within the 0.5 deg dead
+    zone, xz- barely used; equations.md's re-implementation: t90 = 5.0 s, |e| <= 0.44 deg."""
+    ff = PlaneFeedForward(wire_model, PARAMS.thermal)
+    t, theta, duty = _close_on_model(wire_model, ff, lambda t: 50.0, 50.0)
+    t90 = t[np.argmax(theta >= 45.0)]
+    assert t90 <= 7.5
+    assert theta.max() <= 50.0 + 1.0
+    assert np.max(np.abs(theta[t > 40.0] - 50.0)) <= 0.5 + 0.05
+    assert duty[:, 1].max() <= 0.05  # the passive tendon is barely (here: never) heated
+
+
+def test_a_reference_inside_the_dead_zone_holds_the_temperatures(wire_model):
+    ff = PlaneFeedForward(wire_model, PARAMS.thermal)
+    assert np.all(ff.update(0.0, math.radians(0.4)) == 0.0)  # straight, cold: hold = 0
+    ff.thermal.reset(np.array([320.0, 300.0]))
+    ff.observer.install(320.0, 300.0)
+    u = ff.update(0.0, ff.observer.theta_rad + math.radians(0.3))  # same instant: no cooling
+    rise = np.array([320.0, 300.0]) - PARAMS.thermal.ambient_temperature_k
+    np.testing.assert_allclose(u, rise / 78.0, rtol=1e-3)  # u = T-hat / c (4.5)
+
+
+def test_the_look_ahead_never_exceeds_its_budget_per_period(wire_model):
+    settings = FeedForwardSettings(search_steps_per_period=10)
+    ff = PlaneFeedForward(wire_model, PARAMS.thermal, settings)
+    calls = []
+    original = ff.model.stepper
+
+    def counting_stepper(*args, **kw):  # type: ignore[no-untyped-def]
+        pair = original(*args, **kw)
+        step = pair.step
+
+        def counted(tp: float, tm: float) -> float:
+            calls[-1] += 1
+            return step(tp, tm)
+
+        pair.step = counted  # type: ignore[method-assign]
+        return pair
+
+    object.__setattr__(ff.model, "stepper", counting_stepper)
+    for k in range(150):
+        calls.append(0)
+        ff.update(k * TS, math.radians(50.0))
+    # the budget (10) plus one increment's sub-steps (0.25 K / 0.05 K = 5)
+    assert max(calls) <= 10 + 5
+    assert ff.feedforward_k  # and it still finishes a look-ahead within the 150 periods
+
+
+def test_the_controller_needs_both_planes_and_names_the_command_without_models(wire_model):
+    with pytest.raises(InvalidParameter, match="catheter-twin identify"):
+        make_controller("hrnn-ff")
+    with pytest.raises(InvalidParameter, match="yz"):
+        HrnnFeedForwardController({"xz": wire_model}, PARAMS.thermal)
+
+
+def test_missing_or_mismatched_model_files_give_one_line_naming_identify(
+    tmp_path, capsys, wire_model
+):
+    out = tmp_path / "run"
+    args = ["run", "planar-step", "--controller", "hrnn-ff", "--sensor", "truth"]
+    assert main([*args, "--hrnn-models", str(tmp_path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "catheter-twin identify --plane xz" in err[0]
+    save_pair_model(tmp_path / "hrnn_xz.npz", wire_model)
+    save_pair_model(tmp_path / "hrnn_yz.npz", wire_model)  # an xz model under the yz name
+    assert main([*args, "--hrnn-models", str(tmp_path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plane 'xz', not 'yz'" in err[0] and "identify --plane yz" in err[0]
+    assert not out.exists()
+
+
+def test_hrnn_ff_plus_pi_corrects_the_residual_on_the_twin(tmp_path, wire_model):
+    """On the MuJoCo twin (not the model): the PI on the residual brings the step in."""
+    from twin.app.compose import run_on_twin
+    from twin.run.scenarios import planar_step_scenario
+
+    for plane in ("xz", "yz"):
+        m = PairModel(plane, wire_model.neurons, wire_model.geometry)
+        save_pair_model(tmp_path / f"hrnn_{plane}.npz", m)
+    summary = run_on_twin(
+        planar_step_scenario(duration_s=16.0),
+        PARAMS,
+        tmp_path / "run",
+        "hrnn-ff+pi",
+        sensor="truth",
+        hrnn_models=tmp_path,
+    )
+    assert summary["controller"] == "hrnn-ff+pi" and summary["complete"]
+    assert summary["rise_time_s"] <= 7.5
+    assert summary["overshoot_deg"] <= 1.0
+
+
+def test_hrnn_ff_uses_no_measurement(wire_model):
+    models = {p: PairModel(p, wire_model.neurons, wire_model.geometry) for p in ("xz", "yz")}
+    a = HrnnFeedForwardController(models, PARAMS.thermal)
+    b = HrnnFeedForwardController(models, PARAMS.thermal)
+    ref = Reference(math.radians(40.0), math.radians(90.0))
+    for k in range(50):
+        good = TipMeasurement.invalid(k * TS, "no tip")
+        other = TipMeasurement.invalid(k * TS, "another reason")
+        np.testing.assert_array_equal(a.update(k * TS, good, ref), b.update(k * TS, other, ref))
