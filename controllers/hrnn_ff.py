@@ -14,9 +14,10 @@ Per plane, an identified pair of HRNNs (:mod:`twin.sma.identify`) serves twice:
 
 Real time: the look-ahead is the expensive part (a 50 deg step needs ~200 increments of 0.25 K,
 each a few sub-steps of two 200-neuron networks). It runs as an anytime job: at most
-``search_steps_per_period`` pair updates per control period, resumed next period, and its T_ff
-is used from the period it finishes (a few periods after a reference change: tens of ms against a
-7.5 s rise); then a new job starts from the then-present state, so T_ff is refreshed continuously.
+``search_steps_per_period`` pair updates per control period, resumed next period; until it
+finishes, its temperature so far (a lower bound of T_ff: the search only heats) stands in for
+T_ff, so the active tendon heats from the first period; its T_ff is used from the period it
+finishes, then a new job starts from the then-present state, so T_ff is refreshed continuously.
 The look-ahead time per increment (``search_dt_s``) paces the passive tendon's cooling profile:
 ``horizon_s / search_dt_s`` increments span the thesis' 100 s horizon.
 
@@ -78,7 +79,7 @@ class FeedForwardSettings:
     search_dt_s: float = 0.5
     horizon_s: float = 100.0
     max_rise_k: float | None = None
-    search_steps_per_period: int = 40
+    search_steps_per_period: int = 20
     max_temperature_step_k: float = 0.05
 
     def __post_init__(self) -> None:
@@ -207,11 +208,15 @@ class PlaneFeedForward:
             self.search = None  # the next period looks ahead again from its own state
         duty = np.zeros(2)
         t_ff = self.feedforward_k.get(active)
-        if t_ff is None:  # no look-ahead finished yet for this tendon: hold its temperature
-            duty[active] = rise[active] / c
-        else:  # step 6 (4.7)
-            t_hat = float(self.thermal.temperature_k[active])
+        if t_ff is None and self.search is not None:
+            # no look-ahead finished yet for this tendon: the running one's temperature so far is
+            # a lower bound of T_ff (it only rises), so heating starts at once
+            t_ff = self.search.temperature_k
+        t_hat = float(self.thermal.temperature_k[active])
+        if t_ff is not None:  # step 6 (4.7)
             duty[active] = (t_ff - self._ambient_k) / c + s.k_temp_per_k * (t_ff - t_hat)
+        else:
+            duty[active] = rise[active] / c
         self.duty = np.clip(duty, 0.0, 1.0)
         return self.duty.copy()
 

@@ -146,3 +146,11 @@ def test_hrnn_ff_uses_no_measurement(wire_model):
         good = TipMeasurement.invalid(k * TS, "no tip")
         other = TipMeasurement.invalid(k * TS, "another reason")
         np.testing.assert_array_equal(a.update(k * TS, good, ref), b.update(k * TS, other, ref))
+
+
+def test_hrnn_models_without_an_hrnn_controller_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", "planar-step", "--controller", "pi", "--hrnn-models", str(tmp_path)]
+    assert main([*args, "--out", str(out)]) == 2
+    assert "--hrnn-models goes with an hrnn-* controller" in capsys.readouterr().err
+    assert not out.exists()

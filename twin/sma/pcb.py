@@ -548,7 +548,7 @@ class SeriesPairStepper:
 
     Both tendons live in one network stacked along a tendon axis (``neurons`` of shape (2, n):
     row 0 the + tendon, row 1 the - tendon), updated with the HRNN's unchecked fast path, and the
-    2x2 solve with its slack re-solve is done in Python floats: about 15 us a step for 2 x 400
+    2x2 solve with its slack re-solve is done in Python floats: about 35 us a step for 2 x 400
     neurons instead of ~220 us, with the same arithmetic as :meth:`AntagonisticPair.step`
     (semi-implicit: neurons with sigma(k-1), then the solve). Inputs are not checked: the caller
     (identification, the feed-forward controller) owns their validity.

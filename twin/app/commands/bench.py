@@ -40,6 +40,7 @@ GOALS: dict[str, tuple[str, float]] = {
     "loop_cost_over_plain_mj_step": ("<=", 1.5),
     "tracker_ms_per_pair": ("<", 5.0),
     "camera_loop_real_time_factor": (">=", 2.0),
+    "hrnn_ff_ms_p99": ("<=", 2.0),
 }
 """The speed goals `--check` holds a run to (docs/decisions.md)."""
 
@@ -58,6 +59,7 @@ TABLE: tuple[tuple[str, str], ...] = (
     ("camera_loop_real_time_factor", "loop + cameras, no controller"),
     ("ik_solve_ms_p50", "mink IK, one segment"),
     ("ik_solve_ms_p99", "mink IK, one segment"),
+    ("hrnn_ff_ms_p99", "HRNN feed-forward, one 20 ms control step"),
     ("material_fit_s", "default material, full fit"),
 )
 """The README's speed table, in order (`--markdown`)."""

@@ -116,6 +116,8 @@ def _hil_replay(args: argparse.Namespace) -> int:
 def _hil(args: argparse.Namespace) -> int:
     if args.io not in IO_KINDS:
         raise InvalidInput(f"unknown --io {args.io!r}; expected one of {', '.join(IO_KINDS)}")
+    if args.hrnn_models is not None and not str(args.controller).startswith("hrnn-"):
+        raise InvalidInput("--hrnn-models goes with an hrnn-* controller (hrnn-ff, hrnn-ff+pi)")
     params = load_params(args.params)
     live = None
     if args.io == "replay":

@@ -82,6 +82,7 @@ def _run(args: argparse.Namespace) -> int:
                 ("--controller", args.controller),
                 ("--sensor", args.sensor),
                 ("--camera-rate", args.camera_rate),
+                ("--hrnn-models", args.hrnn_models),
             )
             if v is not None
         ]
@@ -91,6 +92,8 @@ def _run(args: argparse.Namespace) -> int:
             raise InvalidInput(
                 f"{args.scenario} is {entry.kind}: it does not use {', '.join(unused)}"
             )
+    if args.hrnn_models is not None and not (args.controller or "").startswith("hrnn-"):
+        raise InvalidInput("--hrnn-models goes with an hrnn-* controller (hrnn-ff, hrnn-ff+pi)")
     params = load_params(args.params)
     out = Path(args.out) if args.out else default_run_dir(args.scenario)
     if entry.kind == "check":
