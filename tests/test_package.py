@@ -129,6 +129,7 @@ def test_bench_goals_and_the_readme_table():
         "loop_cost_over_plain_mj_step": 1.2,
         "tracker_ms_per_pair": 3.0,
         "camera_loop_real_time_factor": 4.0,
+        "hrnn_ff_ms_p99": 1.0,
     }
     assert check_goals(good) == []
     bad = {**good, "loop_real_time_factor": 12.0}
