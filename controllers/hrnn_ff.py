@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -120,27 +121,41 @@ class _Search:
         self.step = 0
         self.temperature_k = pair.temperature_plus_k if active == 0 else pair.temperature_minus_k
         self.result_k: float | None = None
+        self._pending: list[Any] | None = None  # an increment's sub-steps still to do
 
     def run(self, budget: int) -> bool:
-        """Advance up to ``budget`` pair updates; True when T_ff is found (or the cap reached)."""
+        """Advance up to ``budget`` pair updates; True when T_ff is found (or the cap reached).
+
+        An increment whose sub-steps do not fit (a hot passive tendon cools several kelvin per
+        look-ahead step) is finished in the next call: the budget bounds every period.
+        """
         pair, sign = self.pair, 1.0 if self.active == 0 else -1.0
         used = 0
         while used < budget:
-            if sign * (pair.theta_rad - self.theta_ref_rad) >= 0.0:
-                self.result_k = self.temperature_k
-                return True
-            if self.temperature_k >= self.max_k:
-                self.result_k = self.max_k
-                return True
-            self.step += 1
-            self.temperature_k = min(self.temperature_k + self.delta_t_k, self.max_k)
-            passive = float(self.profile_k[min(self.step, len(self.profile_k) - 1)])
-            tp, tm = (
-                (self.temperature_k, passive) if self.active == 0 else (passive, self.temperature_k)
-            )
-            span = max(abs(tp - pair.temperature_plus_k), abs(tm - pair.temperature_minus_k))
-            used += max(1, math.ceil(span / pair.max_temperature_step_k - 1e-9))
-            pair.advance(tp, tm)
+            if self._pending is None:
+                if sign * (pair.theta_rad - self.theta_ref_rad) >= 0.0:
+                    self.result_k = self.temperature_k
+                    return True
+                if self.temperature_k >= self.max_k:
+                    self.result_k = self.max_k
+                    return True
+                self.step += 1
+                self.temperature_k = min(self.temperature_k + self.delta_t_k, self.max_k)
+                passive = float(self.profile_k[min(self.step, len(self.profile_k) - 1)])
+                tp, tm = (
+                    (self.temperature_k, passive)
+                    if self.active == 0
+                    else (passive, self.temperature_k)
+                )
+                t0p, t0m = pair.temperature_plus_k, pair.temperature_minus_k
+                span = max(abs(tp - t0p), abs(tm - t0m))
+                n = max(1, math.ceil(span / pair.max_temperature_step_k - 1e-9))
+                self._pending = [t0p, t0m, tp - t0p, tm - t0m, n, 0]
+            t0p, t0m, dp, dm, n, j = self._pending
+            j += 1
+            pair.step(t0p + dp * (j / n), t0m + dm * (j / n))  # AntagonisticPair.advance's grid
+            used += 1
+            self._pending = None if j == n else [t0p, t0m, dp, dm, n, j]
         return False
 
 
@@ -172,6 +187,7 @@ class PlaneFeedForward:
     def reset(self) -> None:
         self.thermal = TwoLagThermal(self.thermal_params, 2)
         self.observer = self.model.stepper(self.settings.max_temperature_step_k)
+        self._lookahead = self.model.stepper(self.settings.max_temperature_step_k)  # reused
         t = self._ambient_k
         self.observer.install(t, t)
         self.duty = np.zeros(2)
@@ -200,8 +216,10 @@ class PlaneFeedForward:
         self.in_dead_zone = False
         active = 0 if theta_ref_rad > theta_nn else 1  # step 2
         job = self.search
-        if job is None or job.active != active or job.theta_ref_rad != theta_ref_rad:
+        if job is None or job.active != active:
             job = self.search = self._start(active, theta_ref_rad)  # steps 3-4
+        else:  # a moving reference moves the running look-ahead's goal (its heating is monotone)
+            job.theta_ref_rad = theta_ref_rad
         if job.run(s.search_steps_per_period):  # step 5, within this period's budget
             assert job.result_k is not None
             self.feedforward_k = {active: job.result_k}
@@ -221,7 +239,7 @@ class PlaneFeedForward:
         return self.duty.copy()
 
     def _start(self, active: int, theta_ref_rad: float) -> _Search:
-        pair = self.model.stepper(self.settings.max_temperature_step_k)
+        pair = self._lookahead
         pair.set_state(self.observer.get_state())
         passive = 1 - active
         profile = self.thermal.free_response(self._profile_times)[:, passive]

@@ -68,29 +68,28 @@ def test_a_reference_inside_the_dead_zone_holds_the_temperatures(wire_model):
 
 
 def test_the_look_ahead_never_exceeds_its_budget_per_period(wire_model):
+    """Every period's look-ahead work is bounded, even where a hot passive tendon cools several
+    kelvin per look-ahead step (an increment's sub-steps then spill into the next period)."""
     settings = FeedForwardSettings(search_steps_per_period=10)
     ff = PlaneFeedForward(wire_model, PARAMS.thermal, settings)
-    calls = []
-    original = ff.model.stepper
+    calls = [0]
+    step = ff._lookahead.step
 
-    def counting_stepper(*args, **kw):  # type: ignore[no-untyped-def]
-        pair = original(*args, **kw)
-        step = pair.step
+    def counted(tp: float, tm: float) -> float:
+        calls[0] += 1
+        return step(tp, tm)
 
-        def counted(tp: float, tm: float) -> float:
-            calls[-1] += 1
-            return step(tp, tm)
-
-        pair.step = counted  # type: ignore[method-assign]
-        return pair
-
-    object.__setattr__(ff.model, "stepper", counting_stepper)
-    for k in range(150):
-        calls.append(0)
-        ff.update(k * TS, math.radians(50.0))
-    # the budget (10) plus one increment's sub-steps (0.25 K / 0.05 K = 5)
-    assert max(calls) <= 10 + 5
-    assert ff.feedforward_k  # and it still finishes a look-ahead within the 150 periods
+    ff._lookahead.step = counted  # type: ignore[method-assign]
+    per_period, found = [], []
+    reference = [50.0] * 250 + [5.0] * 300  # heat xz+, then hand over to xz- with xz+ hot
+    for k, r in enumerate(reference):
+        calls[0] = 0
+        ff.update(k * TS, math.radians(r))
+        per_period.append(calls[0])
+        found.append(dict(ff.feedforward_k))
+    assert max(per_period) <= 10
+    assert sum(per_period) > 1000  # the look-ahead did run, over many periods
+    assert any(0 in f for f in found[:250]) and any(1 in f for f in found[250:])
 
 
 def test_the_controller_needs_both_planes_and_names_the_command_without_models(wire_model):
