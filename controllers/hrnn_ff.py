@@ -80,7 +80,7 @@ class FeedForwardSettings:
     search_dt_s: float = 0.5
     horizon_s: float = 100.0
     max_rise_k: float | None = None
-    search_steps_per_period: int = 20
+    search_steps_per_period: int = 12
     max_temperature_step_k: float = 0.05
 
     def __post_init__(self) -> None:

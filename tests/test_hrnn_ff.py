@@ -153,3 +153,27 @@ def test_hrnn_models_without_an_hrnn_controller_is_refused(tmp_path, capsys):
     assert main([*args, "--out", str(out)]) == 2
     assert "--hrnn-models goes with an hrnn-* controller" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_camera_planar_step_with_the_packaged_models_against_the_pid(tmp_path):
+    """Thesis Figs 4.5 and 4.10-4.12 on the twin through the cameras, with the shipped models:
+    the feed-forward alone does not overshoot, never heats xz- and keeps xz+ cooler than the
+    thesis PID; with the PI on the residual it meets the thesis' step bars."""
+    from twin.app.compose import run_on_twin
+    from twin.run.scenarios import planar_step_scenario
+
+    runs = {
+        name: run_on_twin(
+            planar_step_scenario(), PARAMS, tmp_path / name, name, sensor="camera", video=False
+        )
+        for name in ("hrnn-ff", "hrnn-ff+pi", "pid-thesis")
+    }
+    ff, ffpi, pid = runs["hrnn-ff"], runs["hrnn-ff+pi"], runs["pid-thesis"]
+    assert ff["overshoot_deg"] <= 1.0
+    assert ff["energy_j"]["xz-"] == 0.0
+    assert ff["max_temperature_c"]["xz+"] < pid["max_temperature_c"]["xz+"]
+    assert ffpi["rise_time_s"] <= 7.5 and ffpi["overshoot_deg"] <= 1.0
+    assert ffpi["settled"] and ffpi["steady_state_error_theta_deg"] <= 0.5
+    assert ffpi["energy_j"]["xz-"] <= 0.5
