@@ -506,3 +506,15 @@ def test_every_public_name_of_twin_sma_imports():
     for mod in (twin.sma, twin.sma.hrnn, twin.sma.pcb):
         for name in mod.__all__:
             assert getattr(mod, name) is not None, f"{mod.__name__}.{name}"
+
+
+def test_saved_files_get_the_mode_of_a_plain_open(tmp_path):
+    """The atomic temp file is owner-only; the saved file must not stay so (shared models)."""
+    import os
+    import stat
+
+    path = tmp_path / "m.npz"
+    save_hrnn(path, ThreePhaseNeurons.equivalent(), {"note": "mode"})
+    plain = tmp_path / "plain"
+    plain.write_bytes(b"")
+    assert stat.S_IMODE(os.stat(path).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)

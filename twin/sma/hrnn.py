@@ -667,6 +667,19 @@ class ThreePhaseHRNN:
 _RESERVED_META = ("schema", "schema_version", "units")
 
 
+def _process_umask() -> int:
+    """The process umask, read without changing it where Linux shows it (no race with threads)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (a moment's race with other threads)
+    os.umask(mask)
+    return mask
+
+
 def save_hrnn(path: str | Path, neurons: ThreePhaseNeurons, metadata: dict[str, Any]) -> None:
     """Write a neuron set to ``path`` (.npz): the arrays plus a JSON metadata string.
 
@@ -699,6 +712,8 @@ def save_hrnn(path: str | Path, neurons: ThreePhaseNeurons, metadata: dict[str, 
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, **arrays)  # type: ignore[arg-type]
+        # mkstemp makes the file owner-only; give it the mode a plain open() would (umask)
+        os.chmod(tmp, 0o666 & ~_process_umask())
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
