@@ -20,7 +20,7 @@ import numpy as np
 from twin.errors import DataFileError, InvalidInput
 from twin.io.replay import load_recorded_log
 from twin.kinematics import plane_angles
-from twin.params import KELVIN_OFFSET, TENDON_NAMES, TwinParams
+from twin.params import KELVIN_OFFSET, PACKAGE_DATA_DIR, TENDON_NAMES, TwinParams
 from twin.run.scenarios import Scenario, duty_table_scenario
 from twin.sma.identify import PLANES, PairModel, PlaneRecord, identify_plane
 from twin.sma.material import load_material
@@ -262,7 +262,7 @@ def run_identification(
     return model
 
 
-PACKAGED_MODEL_DIR = Path(__file__).resolve().parents[1] / "data" / "identified"
+PACKAGED_MODEL_DIR = PACKAGE_DATA_DIR / "identified"
 """The models shipped with the package: ``catheter-twin identify`` on the default twin (seed 0),
 through the cameras (their metadata says how they were made)."""
 

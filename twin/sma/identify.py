@@ -10,20 +10,20 @@ Here:
 
 * :class:`PlaneRecord` is what an identification run yields, from the twin or a rig: time, the two
   tendons' estimated temperatures, the measured plane angle (:func:`twin.kinematics.plane_angles`).
-* The neurons are drawn at random (:func:`twin.sma.fit.sample_neurons`, the box fitted to the
-  Flexinol wire, with the loop margins that keep a held neuron from bleeding); the wire constants
-  (E_A, E_M, eps_T, chi) come from the wire's material file, not from the plant.
+* The neurons are drawn at random from a :class:`PairNeuronBox` (:data:`DEFAULT_PCB_BOX`), with the
+  loop margins that keep a held neuron from bleeding; the wire constants (E_A, E_M, eps_T, chi)
+  come from the wire's material file, not from the plant.
 * The parameters are the squared weights v = w^2 >= 0 (the output (3.23) is linear in them) of both
   tendons, transforming and fixed. The forward model is :class:`twin.sma.pcb.SeriesPairStepper`
   (the same stepper the feed-forward controller runs), sub-stepped to 0.05 K.
-* The Jacobian is exact for the pair solve at the neuron states of the present iterate, and neglects
-  how the states themselves move with the weights (their history runs through sigma(k-1)); LM's
-  accept/reject on the true forward model makes that a safe Gauss-Newton approximation, and it
-  costs one forward run per epoch instead of ~800 (finite differences).
+* The Jacobian is exact: forward sensitivities d f_M+ / d w^2 carried through every sub-step of
+  the scheme (:func:`_tangent_run`), since the neuron states move with the weights through
+  sigma(k-1) (a Jacobian at frozen states was 185 % off and stalled the fit, docs/decisions.md);
+  it costs ~10-50 forward runs per epoch instead of 2 (n + 2) (finite differences).
 
 Example:
     >>> model = identify_plane(train_record, test_record, wire_neurons, geometry, plane="xz")
-    >>> model.train_rmse_deg, model.test_rmse_deg
+    >>> model.metadata["train_rmse_deg"], model.metadata["test_rmse_deg"]
 """
 
 from __future__ import annotations
@@ -237,48 +237,20 @@ def _squared_weights(neurons: ThreePhaseNeurons) -> np.ndarray:
     return np.concatenate([w2, wd2[:, None], wa2[:, None]], axis=1).ravel()
 
 
-@dataclass
-class _Run:
-    theta_rad: np.ndarray
-    compliance: np.ndarray  # (samples, 2, n): c_i = 1/E_M + x_A,i (1/E_A - 1/E_M) per neuron
-    detwinned: np.ndarray  # (samples, 2, n): f_M+,i
-
-
 def simulate_record(
     neurons: ThreePhaseNeurons,
     geometry: PairGeometry,
     record: PlaneRecord,
     *,
-    keep_states: bool = False,
     max_temperature_step_k: float = 0.05,
-) -> np.ndarray | _Run:
-    """The pair's angle [rad] at each sample of ``record``, installed at its first temperatures.
-
-    With ``keep_states`` the neuron compliances and detwinned fractions at each sample come too
-    (for the Jacobian).
-    """
+) -> np.ndarray:
+    """The pair's angle [rad] at each sample of ``record``, installed at its first temperatures."""
     pair = SeriesPairStepper(neurons, geometry, max_temperature_step_k)
     tp, tm = record.temperature_plus_k.tolist(), record.temperature_minus_k.tolist()
     theta = np.empty(len(tp))
     theta[0] = pair.install(tp[0], tm[0])
-    if keep_states:
-        shape = (len(tp), *neurons.shape)
-        comp, det = np.empty(shape), np.empty(shape)
-        inv_em = 1.0 / neurons.e_martensite_pa
-        dinv = 1.0 / neurons.e_austenite_pa - inv_em
-
-        def keep(k: int) -> None:
-            f_m, f_a = pair.hrnn.f_m, pair.hrnn.f_a
-            comp[k] = inv_em + dinv * (1.0 - f_m) * f_a
-            det[k] = f_m
-
-        keep(0)
     for k in range(1, len(tp)):
         theta[k] = pair.advance(tp[k], tm[k])
-        if keep_states:
-            keep(k)
-    if keep_states:
-        return _Run(theta, comp, det)
     return theta
 
 
@@ -458,7 +430,7 @@ def identify_plane(
 
     def residual(v: np.ndarray) -> np.ndarray:
         theta = simulate_record(_with_squared_weights(base, v), geometry, train)
-        return np.degrees(np.asarray(theta)) - measured_deg
+        return np.degrees(theta) - measured_deg
 
     def jacobian(v: np.ndarray) -> np.ndarray:
         return _tangent_run(base, geometry, train, v)[1]
@@ -466,7 +438,7 @@ def identify_plane(
     def validation_residual(v: np.ndarray) -> np.ndarray:
         assert validation is not None
         theta = simulate_record(_with_squared_weights(base, v), geometry, validation)
-        return np.degrees(np.asarray(theta) - validation.theta_rad)
+        return np.degrees(theta - validation.theta_rad)
 
     result = levenberg_marquardt(
         residual,
@@ -485,7 +457,6 @@ def identify_plane(
     test_rmse = None
     if test is not None:
         predicted = simulate_record(neurons, geometry, test)
-        assert isinstance(predicted, np.ndarray)
         test_rmse = float(np.sqrt(np.mean(np.degrees(predicted - test.theta_rad) ** 2)))
     metadata: dict[str, Any] = {
         "plane": plane,
