@@ -31,6 +31,8 @@ from twin.thermal.thermocouple import ThermocoupleSpec
 __all__ = [
     "DEFAULT_CAMERA_RATE_HZ",
     "build_controller",
+    "hrnn_models_option",
+    "is_hrnn_controller",
     "twin_backend",
     "run_on_twin",
     "replay_run",
@@ -46,6 +48,21 @@ HRNN_MODELS_HELP = (
 )
 
 
+def is_hrnn_controller(name: str) -> bool:
+    """The controllers that run the identified plane models (``hrnn-ff``, ``hrnn-ff+pi``)."""
+    return name.startswith("hrnn-")
+
+
+def hrnn_models_option(controller: str | None, folder: str | None) -> Path | None:
+    """``--hrnn-models``: the folder for an hrnn-* ``controller``; refused with any other one
+    (None: not known yet, e.g. a replay's recorded controller)."""
+    if folder is None:
+        return None
+    if controller is not None and not is_hrnn_controller(controller):
+        raise InvalidInput("--hrnn-models goes with an hrnn-* controller (hrnn-ff, hrnn-ff+pi)")
+    return Path(folder)
+
+
 def build_controller(
     controller: Any, params: TwinParams | None = None, hrnn_models: Path | None = None
 ) -> Any:
@@ -58,7 +75,7 @@ def build_controller(
     if isinstance(controller, str):
         from controllers.registry import make_controller
 
-        if controller.startswith("hrnn-"):
+        if is_hrnn_controller(controller):
             from twin.app.identify import load_plane_models
             from twin.params import load_params
 

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from twin.app.compose import HRNN_MODELS_HELP
+from twin.app.compose import HRNN_MODELS_HELP, hrnn_models_option
 from twin.app.hil import IO_KINDS, run_hil
 from twin.errors import FaultError, InvalidInput
 from twin.params import load_params
@@ -77,7 +77,7 @@ def _live_scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return scenario, live
 
 
-def _hil_replay(args: argparse.Namespace) -> int:
+def _hil_replay(args: argparse.Namespace, hrnn_models: Path | None) -> int:
     """``hil --io replay --log LOG.h5``: a recorded run played back at its own pace, in real time."""
     from twin.io.replay import ReplayBackend, load_recorded_log
     from twin.run.scenarios import Scenario
@@ -104,7 +104,7 @@ def _hil_replay(args: argparse.Namespace) -> int:
             io="replay",
             sensor=args.sensor,
             backend=backend,
-            hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
+            hrnn_models=hrnn_models,
         )
     except FaultError as fault:
         print(f"catheter-twin: fault: {fault.reason} (log in {out})", file=sys.stderr)
@@ -116,12 +116,11 @@ def _hil_replay(args: argparse.Namespace) -> int:
 def _hil(args: argparse.Namespace) -> int:
     if args.io not in IO_KINDS:
         raise InvalidInput(f"unknown --io {args.io!r}; expected one of {', '.join(IO_KINDS)}")
-    if args.hrnn_models is not None and not str(args.controller).startswith("hrnn-"):
-        raise InvalidInput("--hrnn-models goes with an hrnn-* controller (hrnn-ff, hrnn-ff+pi)")
+    hrnn_models = hrnn_models_option(args.controller, args.hrnn_models)
     params = load_params(args.params)
     live = None
     if args.io == "replay":
-        return _hil_replay(args)
+        return _hil_replay(args, hrnn_models)
     if args.scenario is None:
         raise InvalidInput("hil needs a SCENARIO (or --io replay --log LOG.h5)")
     if args.scenario == "live":
@@ -163,7 +162,7 @@ def _hil(args: argparse.Namespace) -> int:
             sensor=args.sensor,
             seed=args.seed,
             backend=backend,
-            hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
+            hrnn_models=hrnn_models,
         )
     except FaultError as fault:
         print(

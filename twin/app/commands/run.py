@@ -17,6 +17,7 @@ from twin.app.checks import check_duration, check_seed
 from twin.app.compose import (
     DEFAULT_CAMERA_RATE_HZ,
     HRNN_MODELS_HELP,
+    hrnn_models_option,
     replay_run,
     run_on_twin,
 )
@@ -92,8 +93,7 @@ def _run(args: argparse.Namespace) -> int:
             raise InvalidInput(
                 f"{args.scenario} is {entry.kind}: it does not use {', '.join(unused)}"
             )
-    if args.hrnn_models is not None and not (args.controller or "").startswith("hrnn-"):
-        raise InvalidInput("--hrnn-models goes with an hrnn-* controller (hrnn-ff, hrnn-ff+pi)")
+    hrnn_models = hrnn_models_option(args.controller or "pi", args.hrnn_models)
     params = load_params(args.params)
     out = Path(args.out) if args.out else default_run_dir(args.scenario)
     if entry.kind == "check":
@@ -127,7 +127,7 @@ def _run(args: argparse.Namespace) -> int:
             realism=args.realism,
             save_frames=args.save_frames,
             seed=args.seed,
-            hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
+            hrnn_models=hrnn_models,
         )
     else:
         summary = run_on_twin(scenario, params, out, None, sensor=None, seed=args.seed)
@@ -147,7 +147,7 @@ def _replay(args: argparse.Namespace) -> int:
         out,
         controller=args.controller,
         sensor=args.sensor,
-        hrnn_models=Path(args.hrnn_models) if args.hrnn_models else None,
+        hrnn_models=hrnn_models_option(args.controller, args.hrnn_models),
     )
     if args.json:
         print(json.dumps(jsonable(summary)))
