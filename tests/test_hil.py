@@ -178,8 +178,13 @@ def test_a_stalled_link_latches_and_the_rig_watchdog_zeroes_its_duties(tmp_path,
     fault = _run_to_fault(tmp_path / "run", rig)
     _check_fault_log(tmp_path / "run", fault, "did not answer", detect_periods=7)
     rig.proc.send_signal(signal.SIGCONT)
-    time.sleep(0.3)  # the rig resumes, sees no write for > 5 Ts, zeroes and latches
+    # the rig resumes, sees no write for > 5 Ts, zeroes and latches; how soon after SIGCONT its
+    # process runs again is the scheduler's (0.3 s was not always enough on a loaded CI machine)
+    deadline = time.monotonic() + 3.0
     status = rig.ask("read")
+    while "watchdog" not in status["status"]["fault"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+        status = rig.ask("read")
     assert "watchdog" in status["status"]["fault"]
     time.sleep(0.1)
     assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)
