@@ -178,16 +178,40 @@ def test_a_stalled_link_latches_and_the_rig_watchdog_zeroes_its_duties(tmp_path,
     fault = _run_to_fault(tmp_path / "run", rig)
     _check_fault_log(tmp_path / "run", fault, "did not answer", detect_periods=7)
     rig.proc.send_signal(signal.SIGCONT)
-    # the rig resumes, sees no write for > 5 Ts, zeroes and latches; how soon after SIGCONT its
-    # process runs again is the scheduler's (0.3 s was not always enough on a loaded CI machine)
-    deadline = time.monotonic() + 3.0
+    # the rig resumes; whatever it handles first (a step, a request queued during the stall, or
+    # this read) sees the silence of > 5 Ts while driving: zeroed and latched before it answers
     status = rig.ask("read")
-    while "watchdog" not in status["status"]["fault"] and time.monotonic() < deadline:
-        time.sleep(0.05)
-        status = rig.ask("read")
     assert "watchdog" in status["status"]["fault"]
     time.sleep(0.1)
     assert np.all(np.asarray(rig.ask("read")["truth"]["current_a"]) == 0.0)
+
+
+def test_a_write_queued_during_a_stall_is_refused_by_the_latched_watchdog():
+    """The rig's watchdog is checked before a request is answered, not only before a step: a
+    write that waited in the socket while the rig stood still cannot refresh the silence and
+    drive the tendons again (the race behind a flaky CI run: on resume the rig answered the
+    queued writes before its next step, and the latch never came)."""
+    from step_clock import StepClock
+
+    from twin.io.rig_server import VirtualRig
+
+    clock = StepClock()
+    rig = VirtualRig(PARAMS, deliver="none", clock=clock)
+    ts = rig.ts
+    assert rig._handle({"op": "write", "duty": [0.6, 0.0, 0.0, 0.0]})["fault"] == ""
+    clock.sleep(4 * ts)  # within the watchdog's five periods: still driving
+    assert rig._handle({"op": "write", "duty": [0.6, 0.0, 0.0, 0.0]})["fault"] == ""
+    clock.sleep(6 * ts)  # the stall: six periods without a write, no step in between
+    reply = rig._handle({"op": "write", "duty": [0.7, 0.0, 0.0, 0.0]})
+    assert "watchdog" in reply["fault"] and rig.watchdog_trips == 1
+    assert np.all(rig.duty == 0.0)
+    clock.sleep(6 * ts)  # silent again, but nothing is driven: no second trip
+    rig._handle({"op": "read"})
+    assert rig.watchdog_trips == 1
+    rig._handle({"op": "reset"})
+    assert rig._handle({"op": "write", "duty": [0.2, 0.0, 0.0, 0.0]})["fault"] == ""
+    assert rig.duty[0] == 0.2
+    rig.close()
 
 
 @pytest.mark.render

@@ -213,11 +213,7 @@ class VirtualRig:
         if behind > WATCHDOG_PERIODS:  # fell far behind (the process was stopped): re-anchor
             self.overruns += 1
             self._t0 = now - self.steps * self.ts
-        silent_s = now - self._last_write
-        if silent_s > WATCHDOG_PERIODS * self.ts and np.any(self.duty > 0):
-            self.fault = f"watchdog: no write for {silent_s:.3f} s; duties zeroed"
-            self.watchdog_trips += 1
-            self.duty = np.zeros(4)
+        self._check_watchdog(now)
         self.twin.step(self.duty)
         self.steps += 1
         t = self.time_s
@@ -230,6 +226,20 @@ class VirtualRig:
             if "frames_off" not in self._injected:
                 self._cameras.request(t, self.twin.data.qpos)
 
+    def _check_watchdog(self, now: float) -> None:
+        """No write for more than five periods while driving: zero the duties, latch the fault.
+
+        Checked before every step and before every request is answered, so a request that was
+        queued while the rig stood still (a stopped process, a stalled link) cannot refresh the
+        silence before it is seen: a late write from a client that already gave the link up is
+        refused by the latched fault instead of driving the tendons again.
+        """
+        silent_s = now - self._last_write
+        if silent_s > WATCHDOG_PERIODS * self.ts and np.any(self.duty > 0):
+            self.fault = f"watchdog: no write for {silent_s:.3f} s; duties zeroed"
+            self.watchdog_trips += 1
+            self.duty = np.zeros(4)
+
     def _answer(self) -> None:
         raw = self._socket.recv()
         try:
@@ -240,6 +250,7 @@ class VirtualRig:
         self._socket.send(encode(reply))
 
     def _handle(self, request: dict[str, Any]) -> dict[str, Any]:
+        self._check_watchdog(self.clock.now())
         op = request.get("op")
         if op == "hello":
             return {
