@@ -114,6 +114,16 @@ class ReferenceTwoLagThermal:
         return self.temperature_k
 
 
+def present_strain(tw) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Tendon strains at the present positions, right after a step: ``ten_length`` and ``ten_J``
+    are the step's start, so l = l(k) + h J(k) v(k+1) (tests/test_sim.py checks that rule
+    against ``mj_tendon`` on the positions reached)."""
+    m, d = tw.model, tw.data
+    jacobian = d.ten_J.reshape(m.ntendon, m.nv)
+    length = d.ten_length + m.opt.timestep * (jacobian @ d.qvel)
+    return tw.prestrain + (length - tw._straight_length_m) / tw._length_m
+
+
 class ReferenceLoop:
     """The Twin loop as first written (commit 784d0ce), on public APIs only: every HRNN update
     recomputes the linearisation, validates its inputs and rewrites the springs. It drives a
@@ -141,10 +151,10 @@ class ReferenceLoop:
             mujoco.mj_step(tw.model, tw.data, tw._hrnn_every)
             self.update_hrnn(0.0, np.zeros(4))
         tw.data.time = 0.0
+        mujoco.mj_kinematics(tw.model, tw.data)
 
     def strain(self) -> np.ndarray:
-        tw = self.tw
-        return tw.prestrain + (tw.data.ten_length - tw._straight_length_m) / tw._length_m
+        return present_strain(self.tw)
 
     def update_hrnn(self, dt_s: float, current_squared: np.ndarray) -> None:
         tw = self.tw
@@ -215,6 +225,7 @@ class ReferenceLoop:
             mujoco.mj_step(tw.model, tw.data, n)
             done += n
             self.update_hrnn(n * h, j)
+        mujoco.mj_kinematics(tw.model, tw.data)
 
 
 def independent_loop(params, seed: int = 0) -> ReferenceLoop:  # type: ignore[no-untyped-def]
@@ -242,7 +253,7 @@ def trajectory_row(tw) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
         "qpos_rad": tw.data.qpos.copy(),
         "temperature_k": np.asarray(tw.thermal.temperature_k, dtype=float).copy(),
         "stress_pa": np.asarray(tw.stress_pa, dtype=float).copy(),
-        "strain": tw.prestrain + (tw.data.ten_length - tw._straight_length_m) / tw._length_m,
+        "strain": present_strain(tw),
         "mean_detwinned": np.sum(w2 * tw.hrnn.f_m, axis=-1) / np.sum(w2, axis=-1),
         "mean_austenite": np.sum(w2 * tw.hrnn.f_a, axis=-1) / np.sum(w2, axis=-1),
         "f_detwinned": np.asarray(tw.hrnn.f_m)[:, TRAJECTORY_NEURONS].copy(),

@@ -256,82 +256,83 @@ def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(materia
     assert np.array_equal(loop_log(fast), loop_log(slow))
 
 
-# Recorded with the loop of commit 784d0ce (before the speed work) on the default material,
-# seed 0: tip [m] and stresses [Pa] at t = 5, 10, 15, 20 s.
+# Recorded with ReferenceLoop (the loop as first written, commit 784d0ce, at the present physics
+# step and present-length strain; re-recorded 2026-12-16) on the default material, seed 0: tip [m]
+# and stresses [Pa] at t = 5, 10, 15, 20 s.
 RECORDED_PULSE = [
     (
-        0.026372241008110565,
-        8.140543089075676e-05,
-        0.12843983821678204,
-        73155522.67285804,
-        34647746.93847632,
-        9423296.48111474,
-        9305684.860032843,
+        0.026368411038152018,
+        8.140588090383906e-05,
+        0.1284411045586097,
+        73156248.03573124,
+        34647529.63211464,
+        9423319.612983888,
+        9305708.703214446,
     ),
     (
-        0.019862735487096453,
-        8.185258837069667e-05,
-        0.12999789082397387,
-        28470333.831102863,
+        0.019860789412285626,
+        8.185274006266863e-05,
+        0.12999834350528194,
+        28467944.02238774,
         0.0,
-        9448751.074227521,
-        9330971.870728133,
+        9448751.339671448,
+        9330971.876541821,
     ),
     (
-        0.03033523453285294,
-        8.105000846908457e-05,
-        0.12726188139083608,
-        79377106.0455368,
-        34920596.46069024,
-        9403309.692247448,
-        9285679.246403156,
+        0.030331719032310855,
+        8.10504295364672e-05,
+        0.12726296281092872,
+        79378083.18123643,
+        34919983.25493212,
+        9403325.51671782,
+        9285695.724376826,
     ),
     (
-        0.022187294984348824,
-        8.170088888425272e-05,
-        0.12949518090371545,
-        31879647.625196446,
+        0.02218809035397035,
+        8.170081548915814e-05,
+        0.12949492160217216,
+        31877569.068314053,
         0.0,
-        9440252.407914229,
-        9322466.848299952,
+        9440244.769936867,
+        9322459.030824907,
     ),
 ]
 RECORDED_RANDOM = [
     (
-        0.006582324448750741,
-        0.0008798580789874506,
-        0.13177828540816955,
-        68168291.86943227,
-        58856934.93333935,
-        58460294.06228527,
-        57201295.1171358,
+        0.006583046399016178,
+        0.0008757504690172541,
+        0.13177826915748456,
+        68165517.5618629,
+        58855324.01809073,
+        58459705.06536847,
+        57205983.09302972,
     ),
     (
-        -0.00430841716020966,
-        0.004345763514906549,
-        0.13181189624889036,
-        63654391.02256432,
-        69779089.39438143,
-        70422330.71692929,
-        64235112.8049681,
+        -0.0043089216908630155,
+        0.004345022869210938,
+        0.13181190397029977,
+        63658431.714667976,
+        69784151.5728608,
+        70427187.17943084,
+        64234173.76010421,
     ),
     (
-        -0.0032546079525130707,
-        0.0033204490376401935,
-        0.13189138280723292,
-        76012505.33651227,
-        80517915.50599547,
-        84787892.43538241,
-        80081732.7866661,
+        -0.0032555290470681324,
+        0.003319859269549288,
+        0.13189136700745863,
+        76016098.44615033,
+        80517255.32621948,
+        84787822.56377587,
+        80082498.42491065,
     ),
     (
-        -0.0031953196037275934,
-        0.007672035605764111,
-        0.1316525548853746,
-        74991682.9214427,
-        79523068.52051465,
-        98774652.13839743,
-        87899357.41357724,
+        -0.003196122629360393,
+        0.007671413483727172,
+        0.13165257685484105,
+        74991439.86087169,
+        79523987.17738935,
+        98773856.13812004,
+        87899578.23813015,
     ),
 ]
 
@@ -344,9 +345,11 @@ RECORDED_RANDOM = [
     ],
     ids=["pulse-0.28A", "random-duty"],
 )
-def test_loop_reproduces_the_trajectories_recorded_before_the_speed_work(inputs, recorded):
+def test_loop_reproduces_its_recorded_trajectories(inputs, recorded):
     """20 s on the default material; 1e-9 relative (of each quantity's scale): other machines
-    may round tanh differently, this one reproduces the recording exactly."""
+    may round tanh differently, this one reproduces the recording exactly. Recorded with
+    :class:`reference_models.ReferenceLoop` (the loop as first written, at the present physics
+    step and with the present-length strain: re-recorded 2026-12-16 when h became 2.5 ms)."""
     tw = Twin(PARAMS, seed=0)
     rows = []
     for k, (kind, u) in enumerate(inputs(tw.control_period_s)):
@@ -483,3 +486,46 @@ def test_step_still_reports_a_bad_physics_state(material):
     tw.data.qvel[3] = math.nan
     with pytest.raises(PhysicsError, match="MuJoCo warning|non-finite"):
         tw.step(np.zeros(4))
+
+
+def _mujoco_tendon_state(tw: Twin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """MuJoCo's own tendon lengths, the tension of its tendon springs there (k (l - l_rest)
+    outside the dead band [0, l_rest], none inside) and the tip, at the twin's present positions:
+    ``mj_forward`` on a scratch copy."""
+    import mujoco
+
+    model = tw.model
+    scratch = mujoco.MjData(model)
+    mujoco.mj_copyData(scratch, model, tw.data)
+    mujoco.mj_forward(model, scratch)
+    length = scratch.ten_length.copy()
+    rest = model.tendon_lengthspring[:, 1]
+    tension = np.where(length > rest, model.tendon_stiffness * (length - rest), 0.0)
+    return length, tension, scratch.site_xpos[model.site("tip").id].copy()
+
+
+@pytest.mark.parametrize("timestep_s", [0.001, 0.005])
+def test_strain_and_stress_are_those_at_the_present_positions(timestep_s):
+    """The logged strain is the present tendon length's (not the step's start, one step stale)
+    and the logged stress the tension MuJoCo applies there, divided by the wire area, every
+    period of a bend and its release (issue: the log's stress was the HRNN predictor)."""
+    p = PARAMS.replace(sim={"timestep_s": timestep_s}, loop={"hrnn_update_steps": 1})
+    tw = Twin(p, seed=0)
+    area = p.tendon.area_m2
+    worst_length = worst_stress = 0.0
+    moved = 0.0
+    for k in range(150):
+        tw.step(np.array([1.0, 0.0, 0.6, 0.0]) if k < 100 else np.zeros(4))
+        state = tw.state()
+        length, force, tip = _mujoco_tendon_state(tw)
+        worst_length = max(worst_length, float(np.max(np.abs(state.tendon_length_m - length))))
+        expected = tw.prestrain + (length - tw._straight_length_m) / p.tube.length_m
+        np.testing.assert_allclose(state.strain, expected, rtol=0, atol=1e-9)
+        worst_stress = max(worst_stress, float(np.max(np.abs(state.stress_pa - force / area))))
+        c, x = tw.hrnn.linearisation()  # the network's own stress at that strain (3.19, 3.23)
+        np.testing.assert_allclose(state.stress_pa, np.maximum((expected - x) / c, 0.0), atol=1.0)
+        moved = max(moved, float(np.max(np.abs(length - tw.data.ten_length))))
+        np.testing.assert_allclose(state.tip_m, tip, rtol=0, atol=1e-12)
+    assert worst_length < 1e-9 * p.tube.length_m  # 1e-9 strain; one step's motion is ~1e-5
+    assert moved > 100 * 1e-9 * p.tube.length_m  # the stale length would fail the bar above
+    assert worst_stress < 10.0, worst_stress  # Pa, of stresses near 1e8 (the length's 1e-9)

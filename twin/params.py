@@ -457,7 +457,9 @@ class SimParams(_Section):
 
     section_name = "sim"
     n_segments: int = _p(20, "1", 2, 200, "docs/decisions.md: accuracy/speed table")
-    timestep_s: float = _p(1e-3, "s", 0.0, 0.02, "mujoco-modeling.md 3b", lo_open=True)
+    timestep_s: float = _p(
+        2.5e-3, "s", 0.0, 0.02, "docs/decisions.md 2026-12-16: physics step", lo_open=True
+    )
     integrator: str = field(default="discrete", metadata={"choices": INTEGRATORS, "unit": ""})
     damping_time_constant_s: float = _p(
         0.01, "s", 0.0, 1.0, "stiffness-proportional damping b = tau k (zeta_1 ~ 0.5)"
@@ -476,7 +478,7 @@ class LoopParams(_Section):
         0.02, "s", 0.0, 1.0, "thesis section 4.5: Ts = 0.02 s", lo_open=True
     )
     hrnn_update_steps: int = _p(
-        5, "1", 1, 100, "docs/decisions.md: results unchanged up to this many physics steps"
+        2, "1", 1, 100, "docs/decisions.md 2026-12-16: the HRNN every 5 ms (2 x 2.5 ms)"
     )
     max_temperature_step_k: float = _p(
         0.05, "K", 0.0, 1.0, "equations.md 2: chatter above ~0.1 K per neuron update", lo_open=True

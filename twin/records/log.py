@@ -2,9 +2,11 @@
 
 HDF5 layout (architecture.md): root datasets with one row per control period, named with their
 units; the model XML and the resolved parameters are root attributes, so any run can be replayed.
-Rows are buffered and flushed every ``flush_rows`` rows, so an interrupted run (Ctrl-C, an
-exception, SIGTERM) leaves a readable log of everything simulated up to the last flush and the
-rows still in the buffer, and a ``summary.json`` with ``"complete": false``.
+Rows are buffered and flushed every ``flush_interval_s`` of wall time (or ``flush_rows`` rows,
+whichever comes first), so an interrupted run (Ctrl-C, an exception, SIGTERM) leaves a readable
+log of everything simulated up to the last flush and the rows still in the buffer, and a
+``summary.json`` with ``"complete": false``; a hard kill loses at most the last second. (A flush
+costs ~8 ms whatever its size: every 50 rows it was a third of a 100x-real-time loop.)
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -146,8 +149,9 @@ class RunRecorder:
         out_dir: Path,
         attributes: Mapping[str, str],
         *,
-        flush_rows: int = 50,
+        flush_rows: int = 5000,
         chunk_rows: int = 500,
+        flush_interval_s: float = 1.0,
     ) -> None:
         self.out_dir = Path(out_dir)
         self.path = self.out_dir / "log.h5"
@@ -166,7 +170,16 @@ class RunRecorder:
             for key, value in COLUMN_META.get(name, {}).items():
                 self._datasets[name].attrs[key] = value
         self._buffer: dict[str, list[Any]] = {name: [] for name in LOG_COLUMNS}
+        # what a missing column holds (shared: a flush copies the rows into the file)
+        self._missing = {
+            name: np.full(shape, _INT_DEFAULTS.get(name, 0))
+            if name in _INT_COLUMNS
+            else np.full(shape, np.nan)
+            for name, shape in LOG_COLUMNS.items()
+        }
         self._flush_rows = flush_rows
+        self._flush_interval_s = flush_interval_s
+        self._flushed_at = time.monotonic()
         self.rows = 0
         self.finished = False
         self.summary: dict[str, Any] = {}
@@ -174,18 +187,18 @@ class RunRecorder:
     def append(self, row: Mapping[str, Any]) -> None:
         """Add one control period; missing columns are NaN (0 for the integer columns, -1 for
         ``frame_index``)."""
-        for name, shape in LOG_COLUMNS.items():
+        missing = self._missing
+        for name, values in self._buffer.items():
             value = row.get(name)
-            if value is None:
-                if name in _INT_COLUMNS:
-                    value = np.full(shape, _INT_DEFAULTS.get(name, 0))
-                else:
-                    value = np.full(shape, np.nan)
-            self._buffer[name].append(value)
-        if len(self._buffer["t_s"]) >= self._flush_rows:
+            values.append(missing[name] if value is None else value)
+        if (
+            len(self._buffer["t_s"]) >= self._flush_rows
+            or time.monotonic() - self._flushed_at >= self._flush_interval_s
+        ):
             self.flush()
 
     def flush(self) -> None:
+        self._flushed_at = time.monotonic()
         n = len(self._buffer["t_s"])
         if n == 0:
             return

@@ -115,6 +115,8 @@ class Twin:
         self._max_step_k = params.loop.max_temperature_step_k
         # views into MuJoCo's buffers, which never move (attribute access builds a new view)
         self._ten_length = self.data.ten_length
+        self._ten_jacobian = self.data.ten_J.reshape(self.model.ntendon, self.model.nv)
+        self._h = params.sim.timestep_s
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
         self._warnings = self.data.warning.number
@@ -123,6 +125,7 @@ class Twin:
         self._rest_length = self._lengthspring[:, 1]
         mujoco.mj_forward(self.model, self.data)
         self._straight_length_m = self.data.ten_length.copy()
+        self._length_now_m = self._straight_length_m.copy()
         self.reset(seed)
 
     # -- set-up ------------------------------------------------------------------------------
@@ -160,12 +163,41 @@ class Twin:
             self._update_hrnn(0.0)
         check_state(self.model, self.data)
         self.data.time = 0.0
+        mujoco.mj_kinematics(self.model, self.data)  # the tip and the views at t = 0
 
     # -- the loop ----------------------------------------------------------------------------
 
+    def _present_lengths(self) -> np.ndarray:
+        """The tendon lengths at the present joint positions, right after ``mj_step`` [m].
+
+        ``mj_step`` leaves ``ten_length`` (and its Jacobian ``ten_J``) at the positions the step
+        started from, one physics step stale: q(k+1) = q(k) + h v(k+1) for hinges, so the
+        present length is l(k) + h J(k) v(k+1), exact to second order in the step (3e-11 strain
+        at h = 5 ms while the tip swings; recomputing with ``mj_tendon`` costs half an
+        ``mj_step``, docs/decisions.md). Valid only straight after a step (a later
+        ``mj_forward`` makes ``ten_length`` current), so :meth:`step` keeps its own copy.
+        """
+        return self._ten_length + self._h * (self._ten_jacobian @ self._qvel)
+
+    def tendon_length_m(self) -> np.ndarray:
+        """The tendon lengths at the present joint positions [m] (after the last step)."""
+        return self._length_now_m.copy()
+
     def strain(self) -> np.ndarray:
-        """Tendon strains from MuJoCo's tendon lengths: eps = eps_p + (l - l_straight) / L."""
-        return self.prestrain + (self.data.ten_length - self._straight_length_m) / self._length_m
+        """Tendon strains at the present positions: eps = eps_p + (l - l_straight) / L (2.9)."""
+        return self.prestrain + (self._length_now_m - self._straight_length_m) / self._length_m
+
+    def applied_stress_pa(self) -> np.ndarray:
+        """The tension MuJoCo applies now, per wire area [Pa] (what the log calls stress).
+
+        Spring coupling: k (l - l_rest) when taut, 0 when slack, at the present length; with k
+        = A / (C L) and l_rest = l_straight - L (eps_p - X) this is max(0, (eps - X) / C) of the
+        HRNN's linearisation (3.19, 3.23) at the present strain. Motor coupling: the motor force.
+        """
+        if self._spring:
+            stretch = self._length_now_m - self._rest_length
+            return np.maximum(stretch, 0.0) * self._stiffness / self._area_m2
+        return self.data.ctrl / self._area_m2
 
     def _begin_updates(self) -> None:
         """Start a run of :meth:`_update_hrnn` calls that own the HRNN and the tendon springs.
@@ -187,7 +219,8 @@ class Twin:
             temperature = self.thermal.advance_zoh(*drive)
         else:
             temperature = self.thermal.temperature_k
-        strain = self.prestrain + (self._ten_length - self._straight_length_m) / self._length_m
+        self._length_now_m = length = self._present_lengths()
+        strain = self.prestrain + (length - self._straight_length_m) / self._length_m
         previous = self._temperature_hrnn_k
         step_k = self._max_step_k
         d_temp = temperature - previous
@@ -277,6 +310,9 @@ class Twin:
             check_state(model, data, since_s=start)
         if min(map(abs, qvel)) < SUBNORMAL_FLOOR:  # rarely: then zero the ones below
             flush_subnormal_velocities(data, SUBNORMAL_FLOOR)
+        # the tip, the sites and the views at the present positions (mj_step leaves them one
+        # physics step stale); the tendon lengths are _update_hrnn's (see _present_lengths)
+        mujoco.mj_kinematics(model, data)
 
     # -- state -------------------------------------------------------------------------------
 
@@ -305,9 +341,9 @@ class Twin:
             duty=self.duty.copy(),
             current_a=self.current_a.copy(),
             temperature_k=self.thermal.temperature_k.copy(),
-            stress_pa=self.stress_pa.copy(),
+            stress_pa=self.applied_stress_pa(),
             strain=self.strain(),
-            tendon_length_m=self.data.ten_length.copy(),
+            tendon_length_m=self.tendon_length_m(),
             fraction_detwinned=np.asarray(x_m).copy(),
             fraction_austenite=np.asarray(x_a).copy(),
             tip_m=self.tip(),

@@ -585,14 +585,24 @@ class ThreePhaseHRNN:
         return x_m, x_a, x_t
 
     def mean_fractions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """w^2-weighted tendon averages of (x_M+, x_A, x_M+/-), fixed neurons included."""
-        x_m, x_a, x_t = self.fractions()
-        total = np.sum(self._w2, axis=-1) + self._wd2 + self._wa2
+        """w^2-weighted tendon averages of (x_M+, x_A, x_M+/-), fixed neurons included.
+
+        One weighted sum each for x_M+ = f_M+ and x_A = (1 - f_M+) f_A (3.14, 3.15); x_M+/- =
+        1 - x_M+ - x_A (3.16) follows from sum w^2 (it is logged every control period).
+        """
+        w2, f_m = self._w2, self.f_m
+        x_a = f_m * self.f_a
+        _subtract(self.f_a, x_a, x_a)
+        sum_m = _einsum("...i,...i->...", w2, f_m)
+        sum_a = _einsum("...i,...i->...", w2, x_a)
+        sum_w = np.sum(w2, axis=-1)
+        total = sum_w + self._wd2 + self._wa2
         total = np.where(total > 0, total, 1.0)
-        m = (np.sum(self._w2 * x_m, axis=-1) + self._wd2) / total
-        a = (np.sum(self._w2 * x_a, axis=-1) + self._wa2) / total
-        t = np.sum(self._w2 * x_t, axis=-1) / total
-        return m, a, t
+        return (
+            (sum_m + self._wd2) / total,
+            (sum_a + self._wa2) / total,
+            (sum_w - sum_m - sum_a) / total,
+        )
 
     def neuron_compliance(self) -> np.ndarray:
         """1 / Eeff_i = x_M+/E_M + x_A/E_A + x_M+/-/E_M [1/Pa] per neuron (3.19), (3.25)."""
