@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "twin.app.commands.ik",
     "twin.app.commands.hil",
     "twin.app.commands.bench",
+    "twin.app.commands.sweep",
 )
 
 

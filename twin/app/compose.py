@@ -13,6 +13,7 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -21,25 +22,40 @@ import numpy as np
 from twin.errors import InvalidInput
 from twin.io.replay import ReplayBackend, load_recorded_log
 from twin.io.twin_backend import TwinBackend
-from twin.params import TwinParams
+from twin.params import TwinParams, load_params
 from twin.run.experiment import run_experiment
-from twin.run.scenarios import Scenario
+from twin.run.scenarios import Scenario, make_scenario
 from twin.run.sensors import make_sensor, sensor_entry
 from twin.sma.hrnn import ThreePhaseNeurons
 from twin.thermal.thermocouple import ThermocoupleSpec
 
 __all__ = [
     "DEFAULT_CAMERA_RATE_HZ",
+    "DEFAULT_CONTROLLER",
+    "DEFAULT_SENSOR",
     "build_controller",
+    "controller_gains",
+    "takes_gains",
     "hrnn_models_option",
     "is_hrnn_controller",
+    "run_params",
     "twin_backend",
     "run_on_twin",
+    "run_scenario",
     "replay_run",
 ]
 
 DEFAULT_CAMERA_RATE_HZ = 5.0
 """The thesis' vision rate; docs/decisions.md has the cost measurement behind the default."""
+
+DEFAULT_CONTROLLER = "pi"
+"""The controller of a closed-loop run that names none."""
+
+DEFAULT_SENSOR = "camera"
+"""The tip sensor of a closed-loop run that names none (the thesis rig: two cameras)."""
+
+GAIN_NAMES = ("kp", "ki", "kd")
+"""PID gains, SI per plane angle: kp [1/rad], ki [1/(rad s)], kd [s/rad] (controllers.pid)."""
 
 
 HRNN_MODELS_HELP = (
@@ -63,27 +79,93 @@ def hrnn_models_option(controller: str | None, folder: str | None) -> Path | Non
     return Path(folder)
 
 
+def controller_gains(name: str) -> dict[str, float] | None:
+    """The preset gains of a PID-family controller (``pi``, ``pid``, ``pid-thesis``) as
+    ``{"kp", "ki", "kd"}`` (SI, see :data:`GAIN_NAMES`); None for a controller that takes no
+    gains (``off``, ``hrnn-*``).
+
+    Raises:
+        UnknownName: ``name`` is not a registered controller.
+    """
+    from controllers.pid import PidController
+    from controllers.registry import controller_names, make_controller
+
+    if is_hrnn_controller(name) and name in controller_names():
+        return None  # built only with the identified models; takes no gains
+    ctrl = make_controller(name)
+    if not isinstance(ctrl, PidController):
+        return None
+    preset = ctrl.planes[0].gains
+    return {"kp": preset.kp, "ki": preset.ki, "kd": preset.kd}
+
+
+def takes_gains(name: str) -> bool:
+    """Whether the registered controller ``name`` is built from PID gains."""
+    return controller_gains(name) is not None
+
+
 def build_controller(
-    controller: Any, params: TwinParams | None = None, hrnn_models: Path | None = None
+    controller: Any,
+    params: TwinParams | None = None,
+    hrnn_models: Path | None = None,
+    gains: Mapping[str, float] | None = None,
 ) -> Any:
     """A controller object from a registry name, or the object itself.
 
     The HRNN feed-forward controllers (``hrnn-*``) get the identified plane models
     (:func:`twin.app.identify.load_plane_models`: ``hrnn_models`` or the packaged ones) and the
-    thermal parameters of ``params``.
+    thermal parameters of ``params``. ``gains`` (any of ``kp``, ``ki``, ``kd``, SI) replace the
+    preset gains of a PID-family controller, both planes; the ones not named keep the preset.
+
+    Raises:
+        InvalidInput: ``gains`` for a controller that takes none, or an unknown gain name.
+        InvalidParameter: a gain that is negative or not finite.
     """
     if isinstance(controller, str):
         from controllers.registry import make_controller
 
+        if gains:
+            from controllers.pid import PidGains
+
+            unknown = sorted(set(gains) - set(GAIN_NAMES))
+            if unknown:
+                raise InvalidInput(
+                    f"unknown gain(s) {', '.join(unknown)}; expected {', '.join(GAIN_NAMES)}"
+                )
+            preset = controller_gains(controller)
+            if preset is None:
+                raise InvalidInput(f"controller {controller!r} takes no PID gains")
+            merged = {**preset, **gains}
+            return make_controller(controller, gains=PidGains(**merged, provenance="given"))
         if is_hrnn_controller(controller):
             from twin.app.identify import load_plane_models
-            from twin.params import load_params
 
             p = params if params is not None else load_params()
             models = load_plane_models(p, hrnn_models)
             return make_controller(controller, models=models, thermal=p.thermal)
         return make_controller(controller)
     return controller
+
+
+def run_params(
+    path: str | Path | None = None,
+    *,
+    scatter: bool = True,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> TwinParams:
+    """The parameters of a run: the file ``path`` (default: the packaged one), the tendon scatter
+    off when ``scatter`` is False (``--no-scatter``), then ``overrides`` (section -> {field: value},
+    e.g. ``{"thermal": {"temperature_limit_c": 60.0}}``), validated like the file.
+
+    Raises:
+        InvalidParameter: an unreadable file, an unknown section or field, a value out of range.
+    """
+    params = load_params(path)
+    if not scatter:
+        params = params.replace(loop={"scatter": False})
+    if overrides:
+        params = params.replace(**{k: dict(v) for k, v in overrides.items()})
+    return params
 
 
 def twin_backend(
@@ -132,6 +214,7 @@ def run_on_twin(
     guard: Any | None = None,
     open_loop_sensor: str | None = None,
     hrnn_models: Path | None = None,
+    plots: bool = True,
 ) -> dict[str, Any]:
     """Run ``scenario`` on the twin and write its run folder; returns the summary.
 
@@ -153,6 +236,7 @@ def run_on_twin(
         open_loop_sensor: An open-loop scenario measured by this sensor all the same (the
             identification experiments); closed-loop runs use ``sensor``.
         hrnn_models: Folder of the identified plane models for ``hrnn-*`` controllers.
+        plots: Write the run's PNG plots.
     """
     if not scenario.closed_loop:
         if controller is not None:
@@ -195,6 +279,78 @@ def run_on_twin(
         guard=guard,
         progress=progress,
         summary_extra=extra,
+        plots=plots,
+    )
+
+
+def run_scenario(
+    name: str,
+    params: TwinParams,
+    out_dir: Path,
+    *,
+    scenario_options: Mapping[str, Any] | None = None,
+    controller: Any | None = None,
+    gains: Mapping[str, float] | None = None,
+    sensor: str | None = None,
+    camera_rate_hz: float | None = None,
+    realism: bool = False,
+    save_frames: bool = False,
+    video: bool = True,
+    seed: int = 0,
+    hrnn_models: Path | None = None,
+    neurons: ThreePhaseNeurons | None = None,
+    progress: bool | None = None,
+    plots: bool = True,
+) -> dict[str, Any]:
+    """The registered loop scenario ``name`` run on the twin as ``catheter-twin run`` runs it.
+
+    Builds the scenario (:func:`twin.run.scenarios.make_scenario` with ``scenario_options``, the
+    builder keywords such as ``theta_deg``; None values mean the scenario's default) and runs it
+    with :func:`run_on_twin`. A closed-loop scenario gets the defaults of the command line
+    (controller :data:`DEFAULT_CONTROLLER`, sensor :data:`DEFAULT_SENSOR` at
+    :data:`DEFAULT_CAMERA_RATE_HZ`); an open-loop one runs without controller and sensor.
+
+    Args:
+        gains: PID gains replacing the controller's presets (:func:`build_controller`).
+        neurons: The tendon material (:func:`twin.sma.material.load_material`), default the
+            calibrated Flexinol one.
+        Others: as :func:`run_on_twin`.
+
+    Raises:
+        UnknownName: an unknown scenario, controller or sensor.
+        InvalidInput: a check scenario, an option the scenario does not read, a value out of range.
+    """
+    scenario = make_scenario(name, params=params, **dict(scenario_options or {}))
+    if not scenario.closed_loop:
+        return run_on_twin(
+            scenario,
+            params,
+            out_dir,
+            None,
+            sensor=None,
+            seed=seed,
+            neurons=neurons,
+            progress=progress,
+            plots=plots,
+        )
+    ctrl = controller if controller is not None else DEFAULT_CONTROLLER
+    if gains:
+        ctrl = build_controller(ctrl, params, hrnn_models, gains)
+    return run_on_twin(
+        scenario,
+        params,
+        out_dir,
+        ctrl,
+        sensor=sensor or DEFAULT_SENSOR,
+        camera_rate_hz=camera_rate_hz if camera_rate_hz is not None else DEFAULT_CAMERA_RATE_HZ,
+        realism=realism,
+        video=video,
+        save_frames=save_frames,
+        seed=seed,
+        progress=progress,
+        neurons=neurons,
+        hrnn_models=hrnn_models,
+        plots=plots,
     )
 
 

@@ -160,6 +160,7 @@ def run_experiment(
     pacer: Any | None = None,
     monitor: Any | None = None,
     latch_faults: bool = False,
+    plots: bool = True,
 ) -> dict[str, Any]:
     """Run ``scenario`` on ``backend`` and write its run folder ``out_dir``; returns the summary.
 
@@ -184,6 +185,7 @@ def run_experiment(
         latch_faults: Faults stop the run: the summary says which (``fault``, ``fault_t_s``,
             ``complete: false``) and :class:`twin.errors.FaultError` is raised after the folder
             is written.
+        plots: Write the run's PNG plots (``catheter-twin plot LOG.h5`` makes them later).
     """
     check_writable(out_dir)
     ts = control_period_s if control_period_s is not None else params.loop.control_period_s
@@ -241,6 +243,7 @@ def run_experiment(
                 log = rec.arrays()
                 if len(log["t_s"]) > 1:
                     summary.update(partial_metrics=True, duration_s=float(log["t_s"][-1]))
+                if len(log["t_s"]) > 1 and plots:
                     with contextlib.suppress(Exception):  # never let a plot hide the interrupt
                         plot_run(
                             log,
@@ -296,8 +299,9 @@ def run_experiment(
                 )
             if not scenario.closed_loop:
                 title = f"{scenario.name}: {scenario.description}"
-            plot_run(log, out_dir, title, temperature_limit_c=limit_c)
-            if scenario.closed_loop:
+            if plots:
+                plot_run(log, out_dir, title, temperature_limit_c=limit_c)
+            if plots and scenario.closed_loop:
                 plot_tracking(
                     log, out_dir, title, params.tube.length_m, scenario.targets_m, metrics=summary
                 )

@@ -16,16 +16,18 @@ from twin.app import targeting  # noqa: F401  (registers the ablation-path scena
 from twin.app.checks import check_duration, check_seed
 from twin.app.compose import (
     DEFAULT_CAMERA_RATE_HZ,
+    DEFAULT_CONTROLLER,
     HRNN_MODELS_HELP,
     hrnn_models_option,
     replay_run,
-    run_on_twin,
+    run_params,
+    run_scenario,
 )
 from twin.errors import InvalidInput
 from twin.params import load_params
 from twin.records.log import check_writable, jsonable
 from twin.run.folder import default_run_dir
-from twin.run.scenarios import SCENARIOS, make_scenario, scenario_entry
+from twin.run.scenarios import SCENARIOS, scenario_entry
 from twin.run.sensors import sensor_names
 
 __all__ = ["register"]
@@ -93,50 +95,44 @@ def _run(args: argparse.Namespace) -> int:
             raise InvalidInput(
                 f"{args.scenario} is {entry.kind}: it does not use {', '.join(unused)}"
             )
-    hrnn_models = hrnn_models_option(args.controller or "pi", args.hrnn_models)
-    params = load_params(args.params)
+    hrnn_models = hrnn_models_option(args.controller or DEFAULT_CONTROLLER, args.hrnn_models)
     out = Path(args.out) if args.out else default_run_dir(args.scenario)
     if entry.kind == "check":
         if entry.check is None:  # register_scenario guarantees it
             raise InvalidInput(f"{args.scenario}: no check")
+        params = load_params(args.params)
         check_writable(out)
         summary = entry.check(params, out)
         print(json.dumps(jsonable(summary))) if args.json else _print_arc(summary, out)
         return 0
-    if args.no_scatter:
-        params = params.replace(loop={"scatter": False})
-    scenario = make_scenario(
+    params = run_params(args.params, scatter=not args.no_scatter)
+    summary = run_scenario(
         args.scenario,
-        theta_deg=args.theta,
-        phi_deg=args.phi,
-        current_a=args.current,
-        input_path=Path(args.input) if args.input else None,
-        waypoints_path=Path(args.file) if args.file else None,
-        points_path=Path(args.points) if args.points else None,
-        duration_s=args.duration,
-        params=params,
+        params,
+        out,
+        scenario_options={
+            "theta_deg": args.theta,
+            "phi_deg": args.phi,
+            "current_a": args.current,
+            "input_path": Path(args.input) if args.input else None,
+            "waypoints_path": Path(args.file) if args.file else None,
+            "points_path": Path(args.points) if args.points else None,
+            "duration_s": args.duration,
+        },
+        controller=args.controller,
+        sensor="truth" if args.no_render else args.sensor,
+        camera_rate_hz=args.camera_rate,
+        realism=args.realism,
+        save_frames=args.save_frames,
+        seed=args.seed,
+        hrnn_models=hrnn_models,
     )
-    if scenario.closed_loop:
-        summary = run_on_twin(
-            scenario,
-            params,
-            out,
-            args.controller or "pi",
-            sensor="truth" if args.no_render else (args.sensor or "camera"),
-            camera_rate_hz=args.camera_rate or DEFAULT_CAMERA_RATE_HZ,
-            realism=args.realism,
-            save_frames=args.save_frames,
-            seed=args.seed,
-            hrnn_models=hrnn_models,
-        )
-    else:
-        summary = run_on_twin(scenario, params, out, None, sensor=None, seed=args.seed)
     if args.json:
         print(json.dumps(jsonable(summary)))
-    elif scenario.closed_loop:
-        _print_closed_loop(scenario.name, summary, out)
+    elif entry.kind == "closed-loop":
+        _print_closed_loop(args.scenario, summary, out)
     else:
-        _print_open_loop(scenario.name, summary, out)
+        _print_open_loop(args.scenario, summary, out)
     return 0
 
 
