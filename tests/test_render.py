@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.errors import InvalidParameter
+from twin.errors import InvalidInput, InvalidParameter
 from twin.params import CAMERA_NAMES
 from twin.records.video import VideoRecorder, side_by_side
 from twin.vision.render import StereoRenderer, WebcamRealism, set_bend
@@ -401,3 +401,26 @@ def test_golden_check_catches_a_one_pixel_tip_shift(golden_renders, vision_scene
     assert (diff > 16).mean() < 0.005  # too small for the pixel statistics
     problems = golden_problems(shifted, golden, px, tracker, exact)
     assert any("ball centre" in p for p in problems), problems
+
+
+def test_the_noise_pool_gives_fresh_gaussian_noise_every_frame():  # type: ignore[no-untyped-def]
+    """The renderer's noise comes from windows of a pool drawn once: each frame's noise is
+    N(0, std) per pixel, two frames' noise at the same pixel is uncorrelated, a seed repeats."""
+    from twin.vision.render import NoisePool
+
+    flat = np.full((120, 160, 3), 128, np.uint8)
+    realism = WebcamRealism(noise_std_dn=4.0)
+
+    def frames(seed: int, n: int) -> list[np.ndarray]:
+        rng = np.random.default_rng(seed)
+        pool = NoisePool(rng, flat.size)
+        return [realism.apply(flat, rng, pool).astype(float) - 128.0 for _ in range(n)]
+
+    a = frames(3, 6)
+    for f in a:
+        assert abs(f.mean()) < 0.1 and f.std() == pytest.approx(4.0, rel=0.05)
+    for f, g in zip(a, a[1:], strict=False):
+        assert abs(np.corrcoef(f.ravel(), g.ravel())[0, 1]) < 0.05
+    np.testing.assert_array_equal(a[2], frames(3, 6)[2])
+    with pytest.raises(InvalidInput, match="noise pool"):
+        NoisePool(np.random.default_rng(0), 10).window((100,), np.random.default_rng(0))

@@ -73,14 +73,53 @@ class WebcamRealism:
         """A USB webcam in a lit lab: slight under-exposure, defocus and sensor noise."""
         return cls(gain=0.85, offset_dn=6.0, blur_sigma_px=0.8, noise_std_dn=3.0)
 
-    def apply(self, image: Image, rng: np.random.Generator) -> Image:
+    def apply(
+        self, image: Image, rng: np.random.Generator, noise: NoisePool | None = None
+    ) -> Image:
+        """The webcam's frame of a clean render (BGR uint8).
+
+        Args:
+            image: The clean render.
+            rng: The seeded generator: fresh noise from it, or the offset into ``noise``.
+            noise: A :class:`NoisePool` (what the renderer uses: the same Gaussian per pixel at
+                a thirtieth of the cost); None draws fresh samples.
+        """
         img: NDArray[Any] = image.astype(np.float32)
         if self.blur_sigma_px > 0:
             img = np.asarray(cv2.GaussianBlur(img, (0, 0), self.blur_sigma_px))
-        img = img * np.float32(self.gain) + np.float32(self.offset_dn)
         if self.noise_std_dn > 0:
-            img += rng.normal(0.0, self.noise_std_dn, size=img.shape).astype(np.float32)
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+            if noise is not None:
+                sample = noise.window(img.shape, rng)
+            else:
+                sample = rng.standard_normal(size=img.shape, dtype=np.float32)
+            # gain I + offset + std N in one pass
+            img = cv2.addWeighted(img, self.gain, sample, self.noise_std_dn, self.offset_dn)
+        else:
+            img = img * np.float32(self.gain) + np.float32(self.offset_dn)
+        np.clip(img, 0.0, 255.0, out=img)
+        return np.asarray(cv2.convertScaleAbs(img))  # rounds to nearest; >= 0 after the clip
+
+
+class NoisePool:
+    """Standard normal samples drawn once; each frame adds a window at a random offset.
+
+    Drawing 921,600 normals per 640x480 view cost ~20 ms (the whole of the realism's cost, and
+    more than the render); a window of a pool four frames long costs nothing. Every frame's
+    noise is i.i.d. N(0, 1) per pixel and channel, different frames take different windows (the
+    offset is drawn from the renderer's seeded generator, so a seed still gives the same frames);
+    what a window shares with another is a shifted copy, which nothing downstream can use.
+    """
+
+    def __init__(self, rng: np.random.Generator, frame_size: int, frames: int = 4) -> None:
+        self.frame_size = int(frame_size)
+        self.samples = rng.standard_normal(self.frame_size * frames, dtype=np.float32)
+
+    def window(self, shape: tuple[int, ...], rng: np.random.Generator) -> NDArray[np.float32]:
+        size = int(np.prod(shape))
+        if size > self.samples.size:
+            raise InvalidInput(f"noise pool of {self.samples.size} samples; a frame needs {size}")
+        start = int(rng.integers(0, self.samples.size - size + 1))
+        return self.samples[start : start + size].reshape(shape)
 
 
 def set_bend(model: mujoco.MjModel, data: mujoco.MjData, theta: float, phi: float) -> None:
@@ -162,6 +201,11 @@ class StereoRenderer:
             model.vis.quality.offsamples = int(offsamples)
         self.realism = realism
         self.rng = np.random.default_rng(seed)
+        self._noise = (
+            NoisePool(self.rng, self.width * self.height * 3)
+            if realism is not None and realism.noise_std_dn > 0
+            else None
+        )
         self.period_s = None if camera_rate_hz is None else 1.0 / camera_rate_hz
         self._next_t = -np.inf
         self.option = mujoco.MjvOption()  # default groups: catheter and rig only, no sites
@@ -209,7 +253,7 @@ class StereoRenderer:
         """Both views as the webcams would deliver them (BGR uint8, H x W x 3)."""
         frames = self.render_clean(data)
         if self.realism is not None:
-            frames = {k: self.realism.apply(v, self.rng) for k, v in frames.items()}
+            frames = {k: self.realism.apply(v, self.rng, self._noise) for k, v in frames.items()}
         return frames
 
     def due(self, t_s: float) -> bool:
