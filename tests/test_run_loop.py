@@ -18,7 +18,7 @@ from twin.io.twin_backend import TwinBackend
 from twin.measurement import TipMeasurement
 from twin.params import load_params
 from twin.records.log import read_log
-from twin.run.loop import ClosedLoopDrive, OpenLoopDrive, run_loop
+from twin.run.loop import ActionDrive, ClosedLoopDrive, ControlLoop, OpenLoopDrive, run_loop
 from twin.run.scenarios import Scenario, make_scenario, step_scenario
 from twin.run.sensors import CameraTipSensor, make_sensor
 from twin.thermal.observer import ThermalObserver
@@ -240,6 +240,61 @@ def test_outputs_go_to_zero_when_the_controller_raises():
         )
     assert len(backend.writes) == 5 and np.all(backend.writes[-1] == 0.0)
     assert backend.calls[-2:] == ["deactivate", "close"]
+
+
+def test_the_loop_stepped_one_period_at_a_time_records_the_rows_of_run_loop():
+    def table(t: float) -> np.ndarray:
+        return np.array([0.5 + 0.5 * math.sin(t), 0.0, 0.3, 0.0])
+
+    def one_run(stepped: bool) -> tuple[list[dict[str, Any]], TwinBackend]:
+        rows: list[dict[str, Any]] = []
+        backend = TwinBackend(PARAMS, deliver="tip", seed=2)
+        args: dict[str, Any] = dict(
+            sensor=make_sensor("truth"),
+            observer=ThermalObserver(PARAMS),
+            guard=SafetyGuard.from_params(PARAMS),
+            recorder=rows,
+        )
+        if not stepped:
+            run_loop(backend, OpenLoopDrive(table), 40, **args)
+            return rows, backend
+        drive = ActionDrive()
+        loop = ControlLoop(backend, drive, **args)
+        observed = loop.start()
+        for _ in range(40):
+            assert observed is not None and loop.running
+            drive.set(table(observed.t_s))
+            observed = loop.step()
+            assert loop.duty.tolist() == rows[-1]["duty"].tolist()  # what was written
+        loop.finish()
+        assert not loop.running and loop.result.periods == 40
+        with pytest.raises(InvalidInput, match="after the loop stopped"):
+            loop.step()
+        return rows, backend
+
+    (want, _), (got, backend) = one_run(False), one_run(True)
+    assert len(got) == len(want) == 41
+    for a, b in zip(got, want, strict=True):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert np.array_equal(a[key], b[key]), key
+    assert backend.state == "created" and np.all(backend.last_duty == 0.0)
+
+
+def test_a_stepped_loop_zeroes_the_outputs_when_closed_mid_run():
+    backend = RecordingBackend(ts_s=TS)
+    drive = ActionDrive()
+    with ControlLoop(
+        backend, drive, sensor=None, observer=ThermalObserver(PARAMS), guard=None
+    ) as loop:
+        loop.start()
+        drive.set(np.array([1.0, 0.0, 0.0, 0.0]))
+        loop.step()
+        assert backend.writes[-1].tolist() == [1.0, 0.0, 0.0, 0.0]
+    assert backend.writes[-1].tolist() == [0.0] * 4 and backend.calls[-2:] == [
+        "deactivate",
+        "close",
+    ]
 
 
 def test_a_current_table_is_driven_as_the_duty_of_the_same_mean_square_current():

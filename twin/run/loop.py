@@ -1,6 +1,6 @@
 """THE control loop: one period at a time, over the IO backend protocol, for every run.
 
-The same function runs the twin (:class:`twin.io.twin_backend.TwinBackend`), a replayed log
+The same code runs the twin (:class:`twin.io.twin_backend.TwinBackend`), a replayed log
 (:class:`twin.io.replay.ReplayBackend`) and, through a hardware backend, the rig. It sees the
 backend only through :class:`twin.io.protocol.IOBackend` (an import-linter contract checks that
 this module imports no backend, no simulator and no renderer). Every period (architecture.md):
@@ -8,16 +8,23 @@ this module imports no backend, no simulator and no renderer). Every period (arc
     sample      = backend.read()                      time, frames or a tip, temperatures?, flags
     measurement = sensor.measure(sample)              the tracker on frames, or the backend's tip
     T_hat       = sample.temperatures_k, or the thermal observer's estimate (2.22 on the duties)
-    duty, ref   = drive.command(t, measurement)       the controller, or the open-loop table
+    duty, ref   = drive.command(t, measurement)       the controller, the open-loop table, an agent
     safe, flags = guard.apply(duty, t, T_hat, valid)  twin/io/safety
     backend.write(safe); recorder.append(row)
+
+The period body lives in one place, :class:`ControlLoop`, which can be stepped one control period
+at a time (:meth:`~ControlLoop.start` -> the first sample, :meth:`~ControlLoop.step` -> the next
+one, :meth:`~ControlLoop.finish` -> the last row, :meth:`~ControlLoop.close`): an RL environment
+(``twin.envs``) steps it with an :class:`ActionDrive`. :func:`run_loop` drives it for a fixed
+number of periods with a progress report; every run goes through it.
 
 Log rows (one per control period, ``t_s`` = the sample time ``t_k``): what was read at ``t_k``
 (the true state in ``sample.truth``, the measurement, the temperatures the guard saw) and what was
 decided at ``t_k`` (``duty``: the safe duty written, in force over ``[t_k, t_k+1)``; the reference
-and the flags behind it). The last row is the final sample, with the zero duty of the shutdown.
-The backend is used as a context manager, so its outputs go to zero on every exit path: the end,
-an exception in a controller or a backend, Ctrl-C.
+and the flags behind it). The last row of :func:`run_loop` is the final sample, with the zero duty
+of the shutdown. The backend is entered as a context manager when the loop starts and left when it
+stops, so its outputs go to zero on every exit path: the end, a fault, an exception in a controller
+or a backend, Ctrl-C, and a stepped loop that is closed.
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from types import TracebackType
+from typing import Any, Protocol, Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,9 +51,12 @@ __all__ = [
     "Drive",
     "ClosedLoopDrive",
     "OpenLoopDrive",
+    "ActionDrive",
     "RowSink",
     "FrameSink",
     "LoopResult",
+    "Observed",
+    "ControlLoop",
     "run_loop",
     "KELVIN_OFFSET",
 ]
@@ -146,6 +157,46 @@ class OpenLoopDrive:
         return u
 
 
+class ActionDrive:
+    """Duties chosen outside the loop, one period at a time: an RL agent, a test, a tele-operator.
+
+    :meth:`set` the duties before each :meth:`ControlLoop.step`; :meth:`command` answers them for
+    that period, so the guard, the observer and the recorder see them like a controller's output.
+    It is a closed-loop drive (``needs_measurement``): while the measurement is invalid the guard
+    holds or zeroes the output as it does for a controller. Values are passed on as set (the guard
+    clamps and flags what is out of range); the caller checks them if it must refuse bad input.
+
+    Args:
+        name: Its name in the log and the summary.
+        reference_at: t [s] -> (theta_rad, phi_rad) for the log's reference columns, or None.
+    """
+
+    needs_measurement = True
+
+    def __init__(
+        self,
+        name: str = "agent",
+        reference_at: Callable[[float], tuple[float, float]] | None = None,
+    ) -> None:
+        self.name = name
+        self._reference_at = reference_at
+        self.duty = np.zeros(N)
+
+    def set(self, duty: NDArray[np.float64]) -> None:
+        """The duties of the next period, tendon order (xz+, xz-, yz+, yz-)."""
+        self.duty = np.array(duty, dtype=float)
+
+    def reset(self) -> None:
+        """Zero duty until the first :meth:`set`."""
+        self.duty = np.zeros(N)
+
+    def reference_at(self, t_s: float) -> tuple[float, float] | None:
+        return None if self._reference_at is None else self._reference_at(t_s)
+
+    def command(self, t_s: float, measurement: TipMeasurement) -> NDArray[np.float64]:
+        return self.duty
+
+
 class RowSink(Protocol):
     """Where the loop puts each row (``twin.records.log.RunRecorder``, a list, a sweep)."""
 
@@ -226,6 +277,269 @@ def _row(
     return row
 
 
+@dataclass(frozen=True, eq=False)
+class Observed:
+    """One sample as the loop saw it: what the next decision is made on.
+
+    Attributes:
+        index: The sample's period index k (0 for the first sample).
+        sample: The backend's sample (``truth`` goes to the log only).
+        measurement: The sensor's measurement of it, None without a sensor.
+        temperature_k: The temperatures the guard sees [K]: measured ones where the sample
+            carries them, else the observer's estimate.
+        estimate_k: The observer's estimate [K].
+        measured_k: The measured temperatures [K], or None.
+    """
+
+    index: int
+    sample: Sample
+    measurement: TipMeasurement | None
+    temperature_k: NDArray[np.float64]
+    estimate_k: NDArray[np.float64]
+    measured_k: NDArray[np.float64] | None
+
+    @property
+    def t_s(self) -> float:
+        return self.sample.t_s
+
+
+class ControlLoop:
+    """THE loop, one control period at a time; :func:`run_loop` drives it, so does ``twin.envs``.
+
+    Life cycle: :meth:`start` (drive and observer reset, the backend entered, the first sample read
+    and observed) -> :meth:`step` per period (decide on the present sample, guard, record, write;
+    read and observe the next sample) -> :meth:`finish` (the last row: the present sample with the
+    shutdown's zero duty) or :meth:`close` (no last row). The backend is left (zero written,
+    deactivated, closed) as soon as the loop stops: after :meth:`finish` or :meth:`close`, after a
+    fault, and on any exception, which then propagates. Used as a context manager, it closes on
+    exit.
+
+    Faults: a finding of ``monitor`` zeroes the row's duty, adds ``FAULT`` and stops the loop
+    (:attr:`fault`). With ``latch_faults``, an exception of the backend or the controller does the
+    same (a last row with the ``FAULT`` flag); without, it propagates (outputs zeroed all the same).
+    The loop never raises the latched :class:`~twin.errors.FaultError` itself: :func:`run_loop`
+    does, after the loop has stopped.
+
+    Args: as :func:`run_loop`.
+
+    Attributes:
+        observed: The present sample (:class:`Observed`), None before :meth:`start`.
+        duty: The safe duty decided at the last step (written unless a fault stopped the loop).
+        flags: The ``safety_flags`` word of the last decision.
+        result: The :class:`LoopResult` so far.
+    """
+
+    def __init__(
+        self,
+        backend: IOBackend,
+        drive: Drive,
+        *,
+        sensor: Any | None,
+        observer: ThermalObserver,
+        guard: SafetyGuard | None,
+        recorder: RowSink | None = None,
+        frame_sinks: Iterable[FrameSink] = (),
+        on_period: Callable[[int, Sample], None] | None = None,
+        pacer: Any | None = None,
+        monitor: Any | None = None,
+        latch_faults: bool = False,
+    ) -> None:
+        self.backend = backend
+        self.drive = drive
+        self.sensor = sensor
+        self.observer = observer
+        self.guard = guard
+        self.recorder = recorder
+        self.sinks = list(frame_sinks)
+        self.on_period = on_period
+        self.pacer = pacer
+        self.monitor = monitor
+        self.latch_faults = latch_faults
+        self.result = LoopResult()
+        self.observed: Observed | None = None
+        self.duty: NDArray[np.float64] = np.zeros(N)
+        self.flags = 0
+        self._zero = np.zeros(N)
+        self._state = "new"  # -> "running" -> "stopped"
+        self._fault: FaultError | None = None
+        self._wall0 = 0.0
+        self._t = 0.0
+        self._sampled_at = 0.0
+
+    # -- life cycle ---------------------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        """Started and not stopped: :meth:`step` and :meth:`finish` may be called."""
+        return self._state == "running"
+
+    @property
+    def fault(self) -> FaultError | None:
+        """The fault that stopped the loop, or None."""
+        return self._fault
+
+    def start(self) -> Observed | None:
+        """Reset the drive and the observer, enter the backend, read and observe the first sample.
+
+        Returns:
+            The first sample as observed; if reading it latched a fault, the loop has stopped
+            (:attr:`fault`) and the answer is None.
+        """
+        if self._state != "new":
+            raise InvalidInput(f"ControlLoop.start() when {self._state}: a loop starts once")
+        self.drive.reset()
+        self.observer.reset()
+        self.backend.__enter__()
+        self._state = "running"
+        self._wall0 = time.perf_counter()  # the loop's own time: not the backend's set-up
+        if self.pacer is not None:
+            self.pacer.start()
+        self._t = 0.0
+        self._sampled_at = time.perf_counter()
+        try:
+            self._observe(self.backend.read(), 0)
+        except BaseException as exc:
+            self._failed(exc)
+        return self.observed
+
+    def step(self) -> Observed:
+        """One control period: decide on the present sample, record it, write; read the next one.
+
+        Returns:
+            The next sample as observed, or, when a fault stopped the loop, the present one.
+        """
+        self._check_running("step")
+        try:
+            safe = self._decide(final=False)
+            if self._fault is not None:
+                self.close()
+            else:
+                self._advance(safe)
+        except BaseException as exc:
+            self._failed(exc)
+        return self._present()
+
+    def finish(self) -> None:
+        """The last row (the present sample with the shutdown's zero duty), then :meth:`close`."""
+        self._check_running("finish")
+        try:
+            self._decide(final=True)
+        except BaseException as exc:
+            self._failed(exc)
+            return
+        self.close()
+
+    def close(self) -> None:
+        """Stop: leave the backend (zero written, deactivated, closed). Idempotent."""
+        if self._state != "running":
+            self._state = "stopped"
+            return
+        self._state = "stopped"
+        self.result.wall_s = time.perf_counter() - self._wall0
+        self.result.fault = self._fault
+        self.backend.__exit__(None, None, None)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- the period ---------------------------------------------------------------------------
+    def _check_running(self, what: str) -> None:
+        if self._state != "running":
+            state = "before start()" if self._state == "new" else "after the loop stopped"
+            raise InvalidInput(f"ControlLoop.{what}() {state}")
+
+    def _present(self) -> Observed:
+        if self.observed is None:  # a running loop has observed its first sample; for mypy
+            raise InvalidInput("ControlLoop: no sample observed")
+        return self.observed
+
+    def _observe(self, sample: Sample, index: int) -> None:
+        measurement = None if self.sensor is None else self.sensor.measure(sample)
+        if sample.frames:  # with the tracker's measurement of them, for the video
+            for sink in self.sinks:
+                sink.write(sample.frames, t_s=sample.t_s, measurement=measurement)
+        measured_k = sample.temperatures_k
+        estimate_k = self.observer.temperature_k
+        seen_k = estimate_k if measured_k is None else measured_k
+        self._t = sample.t_s
+        self._sampled_at = time.perf_counter()
+        self.observed = Observed(index, sample, measurement, seen_k, estimate_k, measured_k)
+
+    def _decide(self, final: bool) -> NDArray[np.float64]:
+        obs = self._present()
+        sample, measurement, t, index = obs.sample, obs.measurement, obs.sample.t_s, obs.index
+        drive, guard, result = self.drive, self.guard, self.result
+        reference = drive.reference_at(t)
+        if final:  # the final sample: the shutdown writes zero
+            safe, flags = self._zero, 0
+        else:
+            m = measurement or TipMeasurement.invalid(t, "no tip sensor")
+            c0 = time.perf_counter()
+            duty = drive.command(t, m)
+            result.controller_s.append(time.perf_counter() - c0)
+            if guard is not None:
+                valid = m.valid if drive.needs_measurement else True
+                safe, flags = guard.apply(duty, t, obs.temperature_k, measurement_valid=valid)
+            else:
+                safe, flags = np.asarray(duty, dtype=float), 0
+        stale = getattr(drive, "reference_stale", None)
+        if stale is not None and not final and stale():
+            flags |= SafetyFlag.REFERENCE_STALE
+        found = self.monitor.check(sample, flags) if self.monitor is not None else None
+        if found is not None:
+            self._fault = FaultError(found, t)
+            safe, flags = self._zero, flags | SafetyFlag.FAULT
+        if self.recorder is not None:
+            row = _row(sample, measurement, reference, safe, flags, obs.estimate_k, obs.measured_k)
+            if self.pacer is not None and index > 0:
+                row["loop_lateness_ms"] = self.pacer.lateness_s[-1] * 1e3
+            self.recorder.append(row)
+        if self.on_period is not None:
+            self.on_period(index, sample)
+        result.last_measurement = measurement
+        result.t_end_s = t
+        self.duty, self.flags = safe, int(flags)
+        return safe
+
+    def _advance(self, safe: NDArray[np.float64]) -> None:
+        index = self._present().index
+        self.backend.write(safe)
+        if self.pacer is not None:
+            self.pacer.wait()
+        sample = self.backend.read()
+        self.observer.advance(safe, sample.t_s - self._t)
+        self.result.periods = index + 1
+        self._observe(sample, index + 1)
+
+    def _failed(self, exc: BaseException) -> None:
+        """An exception inside a period: latch it as a fault (``latch_faults``) and stop, or leave
+        the backend with it and re-raise."""
+        if not self.latch_faults or not isinstance(exc, Exception) or isinstance(exc, FaultError):
+            if self._state == "running":
+                self._state = "stopped"
+                self.result.fault = self._fault
+                self.backend.__exit__(type(exc), exc, exc.__traceback__)
+            raise exc
+        t = self._t
+        where = "link" if isinstance(exc, LinkError | TwinError) else "controller or loop"
+        fault = FaultError(f"{where} fault: {type(exc).__name__}: {exc}", t)
+        fault.__cause__ = exc
+        fault.t_s = t + (time.perf_counter() - self._sampled_at)  # when it was detected
+        self._fault = fault
+        if self.recorder is not None:  # the last row: zero duty, the FAULT flag
+            self.recorder.append(
+                {"t_s": fault.t_s, "duty": self._zero, "safety_flags": int(SafetyFlag.FAULT)}
+            )
+        self.close()
+
+
 def run_loop(
     backend: IOBackend,
     drive: Drive,
@@ -244,7 +558,7 @@ def run_loop(
     monitor: Any | None = None,
     latch_faults: bool = False,
 ) -> LoopResult:
-    """Run ``n_periods`` control periods of ``drive`` on ``backend``.
+    """Run ``n_periods`` control periods of ``drive`` on ``backend`` (a :class:`ControlLoop`).
 
     Args:
         backend: Any :class:`~twin.io.protocol.IOBackend`; configured, activated, and zeroed and
@@ -277,81 +591,30 @@ def run_loop(
     """
     if n_periods < 0:
         raise InvalidInput(f"n_periods = {n_periods!r}: must be >= 0")
-    result = LoopResult()
-    sinks = list(frame_sinks)
-    drive.reset()
-    observer.reset()
-    zero = np.zeros(N)
-    fault: FaultError | None = None
-    with backend:
-        wall0 = time.perf_counter()  # the loop's own time: not the backend's set-up
-        if pacer is not None:
-            pacer.start()
-        t = 0.0
-        sampled_at = time.perf_counter()
-        try:
-            sample = backend.read()
-            mode = resolve_progress(progress)
+    mode = resolve_progress(progress)  # a bad mode is refused before the backend is opened
+    loop = ControlLoop(
+        backend,
+        drive,
+        sensor=sensor,
+        observer=observer,
+        guard=guard,
+        recorder=recorder,
+        frame_sinks=frame_sinks,
+        on_period=on_period,
+        pacer=pacer,
+        monitor=monitor,
+        latch_faults=latch_faults,
+    )
+    with loop:
+        loop.start()
+        if loop.running:
             for index in progress_periods(n_periods + 1, period_s, mode, description):
-                measurement = None if sensor is None else sensor.measure(sample)
-                if sample.frames:  # with the tracker's measurement of them, for the video
-                    for sink in sinks:
-                        sink.write(sample.frames, t_s=sample.t_s, measurement=measurement)
-                measured_k = sample.temperatures_k
-                estimate_k = observer.temperature_k
-                seen_k = estimate_k if measured_k is None else measured_k
-                t = sample.t_s
-                sampled_at = time.perf_counter()
-                reference = drive.reference_at(t)
-                if index == n_periods:  # the final sample: the shutdown writes zero
-                    safe, flags = zero, 0
+                if index == n_periods:
+                    loop.finish()
                 else:
-                    m = measurement or TipMeasurement.invalid(t, "no tip sensor")
-                    c0 = time.perf_counter()
-                    duty = drive.command(t, m)
-                    result.controller_s.append(time.perf_counter() - c0)
-                    if guard is not None:
-                        valid = m.valid if drive.needs_measurement else True
-                        safe, flags = guard.apply(duty, t, seen_k, measurement_valid=valid)
-                    else:
-                        safe, flags = np.asarray(duty, dtype=float), 0
-                stale = getattr(drive, "reference_stale", None)
-                if stale is not None and index < n_periods and stale():
-                    flags |= SafetyFlag.REFERENCE_STALE
-                found = monitor.check(sample, flags) if monitor is not None else None
-                if found is not None:
-                    fault = FaultError(found, t)
-                    safe, flags = zero, flags | SafetyFlag.FAULT
-                if recorder is not None:
-                    row = _row(sample, measurement, reference, safe, flags, estimate_k, measured_k)
-                    if pacer is not None and index > 0:
-                        row["loop_lateness_ms"] = pacer.lateness_s[-1] * 1e3
-                    recorder.append(row)
-                if on_period is not None:
-                    on_period(index, sample)
-                result.last_measurement = measurement
-                result.t_end_s = t
-                if fault is not None or index == n_periods:
+                    loop.step()
+                if not loop.running:
                     break
-                backend.write(safe)
-                if pacer is not None:
-                    pacer.wait()
-                sample = backend.read()
-                observer.advance(safe, sample.t_s - t)
-                result.periods = index + 1
-        except Exception as exc:
-            if not latch_faults or isinstance(exc, FaultError):
-                raise
-            where = "link" if isinstance(exc, LinkError | TwinError) else "controller or loop"
-            fault = FaultError(f"{where} fault: {type(exc).__name__}: {exc}", t)
-            fault.__cause__ = exc
-            fault.t_s = t + (time.perf_counter() - sampled_at)  # when it was detected
-            if recorder is not None:  # the last row: zero duty, the FAULT flag
-                recorder.append(
-                    {"t_s": fault.t_s, "duty": zero, "safety_flags": int(SafetyFlag.FAULT)}
-                )
-        result.wall_s = time.perf_counter() - wall0
-    result.fault = fault
-    if fault is not None and latch_faults:
-        raise fault
-    return result
+    if loop.fault is not None and latch_faults:
+        raise loop.fault
+    return loop.result
