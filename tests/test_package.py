@@ -24,6 +24,7 @@ PUBLIC = [
     "twin.io",
     "twin.run",
     "twin.records",
+    "twin.envs",
     "controllers",
 ]
 
@@ -130,6 +131,7 @@ def test_bench_goals_and_the_readme_table():
         "tracker_ms_per_pair": 3.0,
         "camera_loop_real_time_factor": 4.0,
         "hrnn_ff_ms_p99": 1.0,
+        "env_steps_per_s": 1500.0,
     }
     assert check_goals(good) == []
     bad = {**good, "loop_real_time_factor": 12.0}

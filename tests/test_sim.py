@@ -529,3 +529,12 @@ def test_strain_and_stress_are_those_at_the_present_positions(timestep_s):
     assert worst_length < 1e-9 * p.tube.length_m  # 1e-9 strain; one step's motion is ~1e-5
     assert moved > 100 * 1e-9 * p.tube.length_m  # the stale length would fail the bar above
     assert worst_stress < 10.0, worst_stress  # Pa, of stresses near 1e8 (the length's 1e-9)
+
+
+def test_twin_time_is_the_step_count_times_h_not_a_running_sum():
+    """50 periods of 8 x 2.5 ms are 1.0 s exactly (MuJoCo's running sum gave 0.9999999999999...,
+    and a duty table switching at 1.0 s switched a period late)."""
+    tw = Twin(PARAMS.replace(loop={"scatter": False}), seed=0)
+    for _ in range(50):
+        tw.step(np.zeros(4))
+    assert tw.time_s == 1.0 and tw.data.time == 1.0

@@ -163,6 +163,7 @@ class Twin:
             self._update_hrnn(0.0)
         check_state(self.model, self.data)
         self.data.time = 0.0
+        self._steps_done = 0  # physics steps since t = 0: the time is steps x h, not a running sum
         mujoco.mj_kinematics(self.model, self.data)  # the tip and the views at t = 0
 
     # -- the loop ----------------------------------------------------------------------------
@@ -310,6 +311,10 @@ class Twin:
             check_state(model, data, since_s=start)
         if min(map(abs, qvel)) < SUBNORMAL_FLOOR:  # rarely: then zero the ones below
             flush_subnormal_velocities(data, SUBNORMAL_FLOOR)
+        # t = n h exactly: MuJoCo's running sum of h drifts (400 x 2.5 ms fell short of 1.0 s and
+        # a duty table switching at 1.0 s switched one period late)
+        self._steps_done += self._substeps
+        data.time = self._steps_done * h
         # the tip, the sites and the views at the present positions (mj_step leaves them one
         # physics step stale); the tendon lengths are _update_hrnn's (see _present_lengths)
         mujoco.mj_kinematics(model, data)

@@ -41,6 +41,7 @@ GOALS: dict[str, tuple[str, float]] = {
     "tracker_ms_per_pair": ("<", 5.0),
     "camera_loop_real_time_factor": (">=", 2.0),
     "hrnn_ff_ms_p99": ("<=", 2.0),
+    "env_steps_per_s": (">=", 1000.0),
 }
 """The speed goals `--check` holds a run to (docs/decisions.md)."""
 
@@ -57,6 +58,8 @@ TABLE: tuple[tuple[str, str], ...] = (
     ("render_ms_per_stereo_frame", "640x480, 4x MSAA, llvmpipe"),
     ("tracker_ms_per_pair", "OpenCV tip tracker"),
     ("camera_loop_real_time_factor", "loop + cameras, no controller"),
+    ("env_steps_per_s", "Gymnasium env, one step = Ts, truth sensor, no rendering"),
+    ("env_overhead_fraction", "... share of the loop, guard, observer and env"),
     ("ik_solve_ms_p50", "mink IK, one segment"),
     ("ik_solve_ms_p99", "mink IK, one segment"),
     ("hrnn_ff_ms_p99", "HRNN feed-forward, one 20 ms control step"),

@@ -1,4 +1,5 @@
-"""``catheter-twin model build|check``: regenerate and inspect the MJCF files."""
+"""``catheter-twin model build|check|timestep``: regenerate and inspect the MJCF files, and
+measure the physics step against h = 1 ms."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import mujoco
 
+from twin.app.timestep import CANDIDATE_STEPS_S, markdown_table, study, timestep_params
 from twin.errors import InvalidInput, PhysicsError
 from twin.model.builder import MODEL_DIR, compile_scene, write_model_files
 from twin.model.physics import step
@@ -79,6 +81,19 @@ def _check(args: argparse.Namespace) -> int:
     return 1 if problems else 0
 
 
+def _timestep(args: argparse.Namespace) -> int:
+    steps = [v / 1e3 for v in args.steps_ms]
+    params = load_params(args.params)
+    for h in steps:
+        timestep_params(params, h)  # refuse a step that does not divide Ts before any run
+    rows = study(params, steps, quick=args.quick)
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(markdown_table(rows))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="build or check the MJCF catheter and scene")
     msub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
@@ -98,3 +113,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--seconds", type=float, default=1.0, help="simulated time to step")
     c.add_argument("--json", action="store_true", help="print one JSON object")
     c.set_defaults(func=_check)
+    t = msub.add_parser(
+        "timestep",
+        help="each physics step against h = 1 ms, open and closed loop (the step's decision)",
+    )
+    t.add_argument(
+        "--steps-ms",
+        type=float,
+        nargs="+",
+        default=[1e3 * h for h in CANDIDATE_STEPS_S],
+        help="candidate physics steps [ms]; each must divide Ts",
+    )
+    t.add_argument("--quick", action="store_true", help="20 s runs instead of 60 s")
+    t.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
+    t.add_argument("--json", action="store_true", help="print the rows as one JSON document")
+    t.set_defaults(func=_timestep)

@@ -1,0 +1,166 @@
+"""The physics step chosen by measurement: each candidate h against h = 1 ms, open and closed loop.
+
+``catheter-twin model timestep`` runs the same scenarios at every candidate physics step with the
+HRNN updated every 5 ms (the network's discrete update (3.12) depends on its rate, so the rate is
+held and only the physics step varies), and reports, against the h = 1 ms run:
+
+- open loop: 75 % duty on xz+ for 40 s, then 20 s of cooling (the thesis' bend and residual);
+- closed loop, truth sensor: the thesis step (60, 45 deg) under ``pi`` and ``pid-thesis``, and the
+  circle under ``pid``;
+
+the largest distance of the bend vector (theta cos phi, theta sin phi) [deg] from the reference
+over the run, the closed-loop metrics, the peak temperature and the real-time factor. The choice
+and its table are in docs/decisions.md (2026-12-16, "physics step").
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.errors import InvalidInput
+from twin.params import TwinParams
+
+__all__ = [
+    "HRNN_PERIOD_S",
+    "CANDIDATE_STEPS_S",
+    "BAR_DEG",
+    "timestep_params",
+    "study",
+    "bend_vectors",
+    "markdown_table",
+]
+
+HRNN_PERIOD_S = 0.005
+"""The HRNN update period every candidate keeps [s]."""
+CANDIDATE_STEPS_S = (0.001, 0.0025, 0.005, 0.01)
+"""Physics steps that divide both the HRNN period (or equal a multiple of it) and Ts = 20 ms."""
+REFERENCE_STEP_S = 0.001
+BAR_DEG = 0.3
+"""Largest distance from the h = 1 ms run allowed over every scenario (issue 15)."""
+
+CLOSED_LOOP_CASES = (("step", "pi"), ("step", "pid-thesis"), ("circle", "pid"))
+
+
+def timestep_params(base: TwinParams, timestep_s: float) -> TwinParams:
+    """``base`` at physics step ``timestep_s`` with the HRNN every :data:`HRNN_PERIOD_S` (or every
+    step when the step is longer)."""
+    if not (math.isfinite(timestep_s) and timestep_s > 0):
+        raise InvalidInput(f"physics step {timestep_s!r} s: must be positive")
+    period = base.loop.control_period_s
+    steps = period / timestep_s
+    if abs(steps - round(steps)) > 1e-9:
+        raise InvalidInput(
+            f"physics step {timestep_s * 1e3:g} ms does not divide Ts = {period * 1e3:g} ms"
+        )
+    every = max(1, round(HRNN_PERIOD_S / timestep_s))
+    return base.replace(sim={"timestep_s": timestep_s}, loop={"hrnn_update_steps": every})
+
+
+def bend_vectors(theta_deg: np.ndarray, phi_deg: np.ndarray) -> np.ndarray:
+    """(theta cos phi, theta sin phi) [deg]: a distance that is not singular at theta = 0."""
+    phi = np.radians(phi_deg)
+    return np.stack([theta_deg * np.cos(phi), theta_deg * np.sin(phi)], axis=1)
+
+
+def _open_loop(params: TwinParams, seconds: float) -> tuple[np.ndarray, float]:
+    from twin.sim.catheter import Twin
+
+    tw = Twin(params, seed=0)
+    n = round(seconds / tw.control_period_s)
+    on = round(n * 2 / 3)
+    duty, off = np.array([0.75, 0.0, 0.0, 0.0]), np.zeros(4)
+    rows = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        tw.step(duty if k < on else off)
+        theta, phi = tw.bend()
+        rows.append((math.degrees(theta), math.degrees(phi)))
+    rtf = seconds / (time.perf_counter() - t0)
+    arr = np.array(rows)
+    return bend_vectors(arr[:, 0], arr[:, 1]), rtf
+
+
+def _closed_loop(
+    params: TwinParams, scenario: str, controller: str, seconds: float | None
+) -> tuple[np.ndarray, dict[str, Any]]:
+    from twin.app.compose import run_on_twin
+    from twin.records.log import read_log
+    from twin.run.scenarios import make_scenario, step_scenario
+
+    sc = step_scenario(duration_s=seconds) if scenario == "step" and seconds else None
+    sc = sc or make_scenario(scenario, params)
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = run_on_twin(
+            sc, params, Path(tmp) / "run", controller, sensor="truth", video=False, progress=False
+        )
+        log, _ = read_log(Path(tmp) / "run" / "log.h5")
+    return bend_vectors(log["theta_deg"], log["phi_deg"]), summary
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    n = min(len(a), len(b))
+    return float(np.max(np.linalg.norm(a[:n] - b[:n], axis=1)))
+
+
+def study(
+    base: TwinParams,
+    steps_s: Sequence[float] = CANDIDATE_STEPS_S,
+    *,
+    quick: bool = False,
+) -> list[dict[str, Any]]:
+    """One row per physics step (the first row is the h = 1 ms reference, run first)."""
+    seconds = 20.0 if quick else 60.0
+    steps = [REFERENCE_STEP_S] + [h for h in steps_s if abs(h - REFERENCE_STEP_S) > 1e-12]
+    reference: dict[str, np.ndarray] = {}
+    rows = []
+    for h in steps:
+        params = timestep_params(base, h)
+        row: dict[str, Any] = {
+            "timestep_ms": h * 1e3,
+            "hrnn_update_steps": params.loop.hrnn_update_steps,
+        }
+        bend, rtf = _open_loop(params, seconds)
+        reference.setdefault("open", bend)
+        row["open_loop_real_time_factor"] = rtf
+        row["open_loop_peak_deg"] = float(np.max(np.linalg.norm(bend, axis=1)))
+        row["open_loop_final_deg"] = float(np.linalg.norm(bend[-1]))
+        row["open_loop_max_difference_deg"] = _distance(bend, reference["open"])
+        for scenario, controller in CLOSED_LOOP_CASES:
+            key = f"{scenario}_{controller}"
+            bend, summary = _closed_loop(
+                params, scenario, controller, seconds if scenario == "step" else None
+            )
+            reference.setdefault(key, bend)
+            row[f"{key}_max_difference_deg"] = _distance(bend, reference[key])
+            row[f"{key}_real_time_factor"] = float(summary["real_time_factor"])
+            row[f"{key}_max_temperature_c"] = max(summary["max_temperature_c"].values())
+            for metric in ("rise_time_s", "settling_time_s", "overshoot_deg"):
+                if metric in summary and scenario == "step":
+                    row[f"{key}_{metric}"] = summary[metric]
+        rows.append(row)
+    return rows
+
+
+def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The decision's table: per step, each scenario's largest difference and the speed."""
+    cases = ["open_loop"] + [f"{s}_{c}" for s, c in CLOSED_LOOP_CASES]
+    head = "| h [ms] | HRNN every | " + " | ".join(f"{c} [deg]" for c in cases)
+    head += " | open-loop RTF | step_pi RTF | within the bar |"
+    lines = [head, "|" + "---|" * (len(cases) + 5)]
+    for row in rows:
+        diffs = [row[f"{c}_max_difference_deg"] for c in cases]
+        ok = "yes" if max(diffs) <= BAR_DEG else "no"
+        lines.append(
+            f"| {row['timestep_ms']:g} | {row['hrnn_update_steps']} | "
+            + " | ".join(f"{d:.3f}" for d in diffs)
+            + f" | {row['open_loop_real_time_factor']:.1f} | {row['step_pi_real_time_factor']:.1f}"
+            + f" | {ok} |"
+        )
+    return "\n".join(lines)
