@@ -35,7 +35,8 @@ from pathlib import Path
 from typing import Any
 
 from twin.app.compose import GAIN_NAMES, run_scenario
-from twin.app.sweep_spec import Case, SweepSpec, case_params, scenario_options
+from twin.app.sweep_cases import case_params, scenario_options
+from twin.app.sweep_spec import Case, SweepSpec
 from twin.errors import InvalidInput
 from twin.records.log import jsonable
 from twin.run.progress import resolve_progress
@@ -430,7 +431,7 @@ class _Progress:
             self.bar.update(1)
             self.bar.set_postfix(failed=self.failed)
             return
-        step = max(1, self.total // 100)
+        step = max(1, -(-self.total // 100))  # at most ~100 lines
         if self.mode == "lines" and (self.done % step == 0 or self.done == self.total):
             wall = time.perf_counter() - self.t0
             left = wall / self.done * (self.total - self.done)
@@ -562,4 +563,3 @@ def run_sweep(
         results=results,
         plots=figures,
     )
-

@@ -45,7 +45,9 @@ __all__ = [
 
 ENGINES = ("local", "ray")
 
-RAY_MISSING = "--engine ray needs Ray: pip install 'catheter-twin[ray]' (or: pip install 'ray>=2.9')"
+RAY_MISSING = (
+    "--engine ray needs Ray: pip install 'catheter-twin[ray]' (or: pip install 'ray>=2.9')"
+)
 
 
 def default_workers() -> int:

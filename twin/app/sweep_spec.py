@@ -18,41 +18,31 @@ A spec (docs/sweep.md has the full reference)::
 
 :func:`load_spec` reads and checks everything before anything is written (unknown keys, wrong
 types, empty axes, NaN, unknown names, values out of range, missing files: one
-:class:`SweepSpecError` naming the file and the key). :func:`expand` turns the spec into
-:class:`Case` objects: each holds the *effective* options of one run (an option the case's
-scenario, controller or sensor does not read is dropped, so identical runs merge into one case)
-and a stable id, the case's index and a hash of those options.
+:class:`SweepSpecError` naming the file and the key); :mod:`twin.app.sweep_cases` turns it into
+:class:`Case` objects.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
-import itertools
 import json
 import math
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from twin.app.checks import MAX_DURATION_S, MAX_SEED
 from twin.app.compose import (
-    DEFAULT_CAMERA_RATE_HZ,
     DEFAULT_CONTROLLER,
     DEFAULT_SENSOR,
     GAIN_NAMES,
-    controller_gains,
-    is_hrnn_controller,
-    run_params,
 )
-from twin.errors import InvalidInput, TwinError
-from twin.run.scenarios import SCENARIO_OPTIONS, SCENARIOS, make_scenario, scenario_names
-from twin.run.sensors import sensor_entry, sensor_names
+from twin.errors import InvalidInput
+from twin.run.scenarios import SCENARIOS, scenario_names
+from twin.run.sensors import sensor_names
 from twin.sma.material import DEFAULT_MATERIAL, material_names
 
 __all__ = [
@@ -66,12 +56,9 @@ __all__ = [
     "resolve_spec",
     "load_spec",
     "parse_spec",
-    "expand",
-    "case_id",
-    "check_cases",
-    "effective_options",
-    "case_params",
-    "scenario_options",
+    "spec_error",
+    "gain_keys",
+    "PATH_KEYS",
 ]
 
 EXAMPLES_DIR = Path(__file__).resolve().parents[1] / "data" / "sweeps"
@@ -162,7 +149,8 @@ class SweepSpec:
         settings: The base-only options (``params_file``, ``video``, ``save_frames``, ``plots``).
         canonical: The spec as plain JSON (what a sweep folder records and compares), with the
             SHA-256 of every file it names.
-        cases: Its cases (:func:`check_cases`), filled in by :func:`load_spec`.
+        cases: Its cases (:func:`twin.app.sweep_cases.check_cases`), filled in by
+            :func:`load_spec`.
     """
 
     path: Path
@@ -225,22 +213,29 @@ def load_spec(path: str | Path) -> SweepSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepSpecError(f"{path}: not valid TOML: {exc}") from None
+    from twin.app.sweep_cases import check_cases  # it imports this module
+
     spec = parse_spec(data, path)
     return dataclasses.replace(spec, cases=tuple(check_cases(spec)))
 
 
-def _fail(path: Path, key: str, what: str) -> SweepSpecError:
+def spec_error(path: Path, key: str, what: str) -> SweepSpecError:
+    """The error for ``key`` of the spec file ``path``: ``<file>: <key>: <what>``."""
     return SweepSpecError(f"{path}: {key}: {what}")
 
 
 def _flatten_params(path: Path, where: str, value: Any) -> dict[str, Any]:
     """``params = {thermal = {temperature_limit_c = v}}`` -> ``{"params.thermal.temperature_limit_c": v}``."""
     if not isinstance(value, dict) or not value:
-        raise _fail(path, where, "expected a table of parameter sections, e.g. params.thermal.x")
+        raise spec_error(
+            path, where, "expected a table of parameter sections, e.g. params.thermal.x"
+        )
     out = {}
     for section, fields in value.items():
         if not isinstance(fields, dict) or not fields:
-            raise _fail(path, f"{where}.{section}", "expected a table of fields of that section")
+            raise spec_error(
+                path, f"{where}.{section}", "expected a table of fields of that section"
+            )
         for name, v in fields.items():
             out[f"params.{section}.{name}"] = v
     return out
@@ -250,27 +245,27 @@ def _scalar(path: Path, key: str, kind: str, value: Any) -> Any:
     """One value of ``kind``, normalised (ints given for floats become floats)."""
     if kind in ("str", "path", "folder"):
         if not isinstance(value, str) or not value.strip():
-            raise _fail(path, key, f"expected a non-empty string, got {value!r}")
+            raise spec_error(path, key, f"expected a non-empty string, got {value!r}")
         return value
     if kind == "bool":
         if not isinstance(value, bool):
-            raise _fail(path, key, f"expected true or false, got {value!r}")
+            raise spec_error(path, key, f"expected true or false, got {value!r}")
         return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            raise _fail(path, key, f"expected an integer, got {value!r}")
+            raise spec_error(path, key, f"expected an integer, got {value!r}")
         return value
     if kind == "float":
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise _fail(path, key, f"expected a number, got {value!r}")
+            raise spec_error(path, key, f"expected a number, got {value!r}")
         if not math.isfinite(value):
-            raise _fail(path, key, f"{value!r} is not a finite number")
+            raise spec_error(path, key, f"{value!r} is not a finite number")
         return float(value)
     if kind == "param":  # checked against the parameter set when the cases are built
         if isinstance(value, float) and not math.isfinite(value):
-            raise _fail(path, key, f"{value!r} is not a finite number")
+            raise spec_error(path, key, f"{value!r} is not a finite number")
         if isinstance(value, dict):
-            raise _fail(path, key, "expected a value, got a table")
+            raise spec_error(path, key, "expected a value, got a table")
         return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
     raise AssertionError(kind)  # pragma: no cover
 
@@ -283,17 +278,19 @@ def _kind(key: str) -> str:
 
 def _gains_table(path: Path, key: str, value: Any) -> dict[str, float]:
     if not isinstance(value, dict) or not value:
-        raise _fail(path, key, "expected a table of gains, e.g. {kp = 30.0, ki = 8.0}")
+        raise spec_error(path, key, "expected a table of gains, e.g. {kp = 30.0, ki = 8.0}")
     unknown = sorted(set(value) - set(GAIN_NAMES))
     if unknown:
-        raise _fail(path, key, f"unknown gain {unknown[0]!r}; expected {', '.join(GAIN_NAMES)}")
+        raise spec_error(
+            path, key, f"unknown gain {unknown[0]!r}; expected {', '.join(GAIN_NAMES)}"
+        )
     return {g: _gain(path, f"{key}.{g}", value[g]) for g in GAIN_NAMES if g in value}
 
 
 def _gain(path: Path, key: str, value: Any) -> float:
     v = _scalar(path, key, "float", value)
     if v < 0:
-        raise _fail(path, key, f"{v!r}: a gain must be >= 0")
+        raise spec_error(path, key, f"{v!r}: a gain must be >= 0")
     return float(v)
 
 
@@ -304,25 +301,29 @@ def _check_value(path: Path, key: str, name: str, value: Any) -> Any:
         return _gain(path, key, value)
     v = _scalar(path, key, _kind(name), value)
     if name == "camera_rate_hz" and not 0 < v <= 60:
-        raise _fail(path, key, f"{v!r} Hz: allowed (0, 60]")
+        raise spec_error(path, key, f"{v!r} Hz: allowed (0, 60]")
     if name == "duration_s" and not 0 < v <= MAX_DURATION_S:
-        raise _fail(path, key, f"{v!r} s: allowed (0, {MAX_DURATION_S:g}]")
+        raise spec_error(path, key, f"{v!r} s: allowed (0, {MAX_DURATION_S:g}]")
     if name == "scenario":
         if v not in SCENARIOS:
-            raise _fail(path, key, f"unknown scenario {v!r}; expected one of {_loop_names()}")
+            raise spec_error(path, key, f"unknown scenario {v!r}; expected one of {_loop_names()}")
         if SCENARIOS[v].kind == "check":
-            raise _fail(path, key, f"{v} is a check, not a run; expected one of {_loop_names()}")
+            raise spec_error(
+                path, key, f"{v} is a check, not a run; expected one of {_loop_names()}"
+            )
     if name == "controller":
         from controllers.registry import controller_names
 
         if v not in controller_names():
-            raise _fail(
+            raise spec_error(
                 path,
                 key,
                 f"unknown controller {v!r}; expected one of {', '.join(controller_names())}",
             )
     if name == "sensor" and v not in sensor_names():
-        raise _fail(path, key, f"unknown sensor {v!r}; expected one of {', '.join(sensor_names())}")
+        raise spec_error(
+            path, key, f"unknown sensor {v!r}; expected one of {', '.join(sensor_names())}"
+        )
     return v
 
 
@@ -333,7 +334,7 @@ def _loop_names() -> str:
 def _case_table(path: Path, table: str, data: Any, axes: bool) -> dict[str, Any]:
     """``[base]`` (axes False) or ``[grid]`` (axes True): keys checked, values typed."""
     if not isinstance(data, dict):
-        raise _fail(path, table, "expected a table")
+        raise spec_error(path, table, "expected a table")
     out: dict[str, Any] = {}
     for key, value in data.items():
         where = f"{table}.{key}"
@@ -342,32 +343,32 @@ def _case_table(path: Path, table: str, data: Any, axes: bool) -> dict[str, Any]
             items = list(_flatten_params(path, where, value).items())
         elif key == "gains":
             if any(g in data for g in GAIN_NAMES):
-                raise _fail(path, where, "give gains as a table or as kp/ki/kd keys, not both")
+                raise spec_error(path, where, "give gains as a table or as kp/ki/kd keys, not both")
             items = [(key, value)]
         elif key in CASE_KEYS or (not axes and key in BASE_ONLY_KEYS):
             items = [(key, value)]
         elif axes and key in BASE_ONLY_KEYS:
             hint = " (sweep seeds with [monte_carlo] seeds = N)" if key == "seed" else ""
-            raise _fail(path, where, f"a setting of the whole sweep: put it in [base]{hint}")
+            raise spec_error(path, where, f"a setting of the whole sweep: put it in [base]{hint}")
         else:
             allowed = sorted(CASE_KEYS) + ["gains", "params.<section>.<field>"]
             if not axes:
                 allowed += sorted(BASE_ONLY_KEYS)
-            raise _fail(path, where, f"unknown key; allowed: {', '.join(allowed)}")
+            raise spec_error(path, where, f"unknown key; allowed: {', '.join(allowed)}")
         for k, v in items:
             w = f"{table}.{k}"
             if not axes:
                 out[k] = _typed(path, w, k, v)
                 continue
             if not isinstance(v, list):
-                raise _fail(path, w, f"an axis is a list of values, got {v!r}")
+                raise spec_error(path, w, f"an axis is a list of values, got {v!r}")
             if not v:
-                raise _fail(path, w, "empty axis: give at least one value")
+                raise spec_error(path, w, "empty axis: give at least one value")
             values = [_typed(path, f"{w}[{i}]", k, x) for i, x in enumerate(v)]
             seen = [json.dumps(x, sort_keys=True) for x in values]
             dup = next((x for i, x in enumerate(seen) if x in seen[:i]), None)
             if dup is not None:
-                raise _fail(path, w, f"{dup} appears twice")
+                raise spec_error(path, w, f"{dup} appears twice")
             out[k] = values
     return out
 
@@ -378,7 +379,7 @@ def _typed(path: Path, where: str, key: str, value: Any) -> Any:
     if key in BASE_ONLY_KEYS:
         v = _scalar(path, where, BASE_ONLY_KEYS[key].kind, value)
         if key == "seed" and not 0 <= v <= MAX_SEED:
-            raise _fail(path, where, f"{v}: allowed 0..{MAX_SEED}")
+            raise spec_error(path, where, f"{v}: allowed 0..{MAX_SEED}")
         return v
     return _check_value(path, where, key, value)
 
@@ -386,37 +387,37 @@ def _typed(path: Path, where: str, key: str, value: Any) -> Any:
 def _seeds(path: Path, value: Any) -> list[int]:
     key = "monte_carlo.seeds"
     if isinstance(value, bool):
-        raise _fail(path, key, f"expected a count, a list or {{start, count}}, got {value!r}")
+        raise spec_error(path, key, f"expected a count, a list or {{start, count}}, got {value!r}")
     if isinstance(value, int):
         if value < 1:
-            raise _fail(path, key, f"{value}: at least 1 seed")
+            raise spec_error(path, key, f"{value}: at least 1 seed")
         seeds = list(range(value))
     elif isinstance(value, list):
         if not value:
-            raise _fail(path, key, "empty list: give at least one seed")
+            raise spec_error(path, key, "empty list: give at least one seed")
         seeds = [_scalar(path, f"{key}[{i}]", "int", s) for i, s in enumerate(value)]
         if len(set(seeds)) != len(seeds):
-            raise _fail(path, key, "a seed appears twice")
+            raise spec_error(path, key, "a seed appears twice")
     elif isinstance(value, dict):
         unknown = sorted(set(value) - {"start", "count"})
         if unknown or "count" not in value:
-            raise _fail(path, key, "a range is {start = S, count = N}")
+            raise spec_error(path, key, "a range is {start = S, count = N}")
         start = _scalar(path, f"{key}.start", "int", value.get("start", 0))
         count = _scalar(path, f"{key}.count", "int", value["count"])
         if count < 1:
-            raise _fail(path, f"{key}.count", f"{count}: at least 1 seed")
+            raise spec_error(path, f"{key}.count", f"{count}: at least 1 seed")
         seeds = list(range(start, start + count))
     else:
-        raise _fail(path, key, f"expected a count, a list or {{start, count}}, got {value!r}")
+        raise spec_error(path, key, f"expected a count, a list or {{start, count}}, got {value!r}")
     bad = next((s for s in seeds if not 0 <= s <= MAX_SEED), None)
     if bad is not None:
-        raise _fail(path, key, f"seed {bad}: allowed 0..{MAX_SEED}")
+        raise spec_error(path, key, f"seed {bad}: allowed 0..{MAX_SEED}")
     return seeds
 
 
 def _uniform(path: Path, data: Any) -> dict[str, tuple[float, float]]:
     if not isinstance(data, dict) or not data:
-        raise _fail(path, "monte_carlo.uniform", "expected a table of key = [low, high]")
+        raise spec_error(path, "monte_carlo.uniform", "expected a table of key = [low, high]")
     items: list[tuple[str, Any]] = []
     for key, value in data.items():
         if key == "params":
@@ -425,7 +426,7 @@ def _uniform(path: Path, data: Any) -> dict[str, tuple[float, float]]:
             items.append((key, value))
         else:
             drawable = [k for k, v in CASE_KEYS.items() if v.drawable]
-            raise _fail(
+            raise spec_error(
                 path,
                 f"monte_carlo.uniform.{key}",
                 f"cannot be drawn; drawable: {', '.join(drawable)}, params.<section>.<field>",
@@ -434,10 +435,10 @@ def _uniform(path: Path, data: Any) -> dict[str, tuple[float, float]]:
     for key, value in items:
         where = f"monte_carlo.uniform.{key}"
         if not (isinstance(value, list) and len(value) == 2):
-            raise _fail(path, where, f"expected [low, high], got {value!r}")
+            raise spec_error(path, where, f"expected [low, high], got {value!r}")
         lo, hi = (_scalar(path, where, "float", v) for v in value)
         if not lo < hi:
-            raise _fail(path, where, f"[{lo!r}, {hi!r}]: low must be below high")
+            raise spec_error(path, where, f"[{lo!r}, {hi!r}]: low must be below high")
         _check_value(path, where, key, lo)
         _check_value(path, where, key, hi)
         out[key] = (lo, hi)
@@ -453,38 +454,42 @@ def parse_spec(data: Mapping[str, Any], path: Path) -> SweepSpec:
     path = Path(path)
     unknown = sorted(set(data) - set(_TOP_KEYS))
     if unknown:
-        raise _fail(path, unknown[0], f"unknown key; allowed: {', '.join(_TOP_KEYS)}")
+        raise spec_error(path, unknown[0], f"unknown key; allowed: {', '.join(_TOP_KEYS)}")
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
-            raise _fail(path, key, f"expected a string, got {data[key]!r}")
+            raise spec_error(path, key, f"expected a string, got {data[key]!r}")
     base = _case_table(path, "base", data.get("base", {}), axes=False)
     grid = _case_table(path, "grid", data.get("grid", {}), axes=True)
     mc = data.get("monte_carlo", {})
     if not isinstance(mc, dict):
-        raise _fail(path, "monte_carlo", "expected a table")
+        raise spec_error(path, "monte_carlo", "expected a table")
     bad = sorted(set(mc) - set(_MC_KEYS))
     if bad:
-        raise _fail(path, f"monte_carlo.{bad[0]}", f"unknown key; allowed: {', '.join(_MC_KEYS)}")
+        raise spec_error(
+            path, f"monte_carlo.{bad[0]}", f"unknown key; allowed: {', '.join(_MC_KEYS)}"
+        )
     if mc and "seeds" not in mc:
-        raise _fail(
+        raise spec_error(
             path, "monte_carlo.seeds", "missing: seeds = N, [s1, s2, ...] or {start, count}"
         )
     seeds = _seeds(path, mc["seeds"]) if "seeds" in mc else [base.get("seed", 0)]
     if "seeds" in mc and "seed" in base:
-        raise _fail(
+        raise spec_error(
             path, "base.seed", "give the seed in [base] or seeds in [monte_carlo], not both"
         )
     uniform = _uniform(path, mc["uniform"]) if "uniform" in mc else {}
     draw_seed = _scalar(path, "monte_carlo.draw_seed", "int", mc.get("draw_seed", 0))
     if not 0 <= draw_seed <= MAX_SEED:
-        raise _fail(path, "monte_carlo.draw_seed", f"{draw_seed}: allowed 0..{MAX_SEED}")
+        raise spec_error(path, "monte_carlo.draw_seed", f"{draw_seed}: allowed 0..{MAX_SEED}")
     if "draw_seed" in mc and not uniform:
-        raise _fail(path, "monte_carlo.draw_seed", "nothing is drawn: add [monte_carlo.uniform]")
+        raise spec_error(
+            path, "monte_carlo.draw_seed", "nothing is drawn: add [monte_carlo.uniform]"
+        )
     if "gains" in base:  # a gains table -> kp/ki/kd keys
         base.update(base.pop("gains"))
     provided = {
         "base": set(base),
-        "grid": {k for k in grid if k != "gains"} | _gain_keys(grid),
+        "grid": {k for k in grid if k != "gains"} | gain_keys(grid),
         "monte_carlo.uniform": set(uniform),
     }
     for key in sorted(set().union(*provided.values())):
@@ -492,9 +497,9 @@ def parse_spec(data: Mapping[str, Any], path: Path) -> SweepSpec:
         if len(places) > 1:
             where = "grid.gains" if places[1] == "grid" and "gains" in grid else places[1]
             where = where if where == "grid.gains" else f"{where}.{key}"
-            raise _fail(path, where, f"{key} is also given in [{places[0]}]; give it once")
+            raise spec_error(path, where, f"{key} is also given in [{places[0]}]; give it once")
     if "scenario" not in base and "scenario" not in grid:
-        raise _fail(path, "base.scenario", f"missing: name a scenario ({_loop_names()})")
+        raise spec_error(path, "base.scenario", f"missing: name a scenario ({_loop_names()})")
     settings = {
         "params_file": base.pop("params_file", None),
         "video": base.pop("video", False),
@@ -527,7 +532,7 @@ def parse_spec(data: Mapping[str, Any], path: Path) -> SweepSpec:
     )
 
 
-def _gain_keys(grid: Mapping[str, Any]) -> set[str]:
+def gain_keys(grid: Mapping[str, Any]) -> set[str]:
     """The gains the ``gains`` axis of ``grid`` names (any of its tables)."""
     return {g for table in grid.get("gains", []) for g in table}
 
@@ -559,7 +564,7 @@ def _file_hashes(
             if value in material_names():
                 continue  # a packaged (or $CATHETER_TWIN_MATERIALS) material, by name
             if not p.is_file():
-                raise _fail(
+                raise spec_error(
                     path,
                     where,
                     f"unknown material {value!r}; expected a .npz path or one of "
@@ -568,230 +573,11 @@ def _file_hashes(
             out[f"{where}={value}"] = _sha256(p)
         elif kind == "folder":
             if not p.is_dir():
-                raise _fail(path, where, f"folder {p} not found")
+                raise spec_error(path, where, f"folder {p} not found")
             for f in sorted(p.glob("*.npz")):
                 out[f"{where}={value}/{f.name}"] = _sha256(f)
         else:
             if not p.is_file():
-                raise _fail(path, where, f"file {p} not found")
+                raise spec_error(path, where, f"file {p} not found")
             out[f"{where}={value}"] = _sha256(p)
     return out
-
-
-# --------------------------------------------------------------------------------- expansion
-
-
-_CLOSED_LOOP_KEYS = ("controller", "sensor", "camera_rate_hz", "realism", "hrnn_models")
-_CAMERA_KEYS = ("camera_rate_hz", "realism")
-
-
-def effective_options(raw: Mapping[str, Any]) -> tuple[dict[str, Any], set[str]]:
-    """The options one run reads from ``raw`` (defaults filled in) and the raw keys it read.
-
-    An open-loop scenario reads no controller, sensor or gains; the truth sensor no camera
-    options; a controller without PID gains no ``kp``/``ki``/``kd``; only ``hrnn-*`` controllers
-    read ``hrnn_models``; each scenario reads its own options (``duration_s`` always). A
-    PID-family controller's case holds all three gains: the given ones, else its preset.
-    """
-    name = raw["scenario"]
-    entry = SCENARIOS[name]
-    read = {"scenario"}
-    out: dict[str, Any] = {"scenario": name}
-    for key in SCENARIO_OPTIONS:
-        if key in raw and (key in entry.options or key == "duration_s"):
-            out[key] = raw[key]
-            read.add(key)
-    if entry.kind == "closed-loop":
-        ctrl = raw.get("controller", DEFAULT_CONTROLLER)
-        sensor = raw.get("sensor", DEFAULT_SENSOR)
-        out.update(controller=ctrl, sensor=sensor)
-        read |= {"controller", "sensor"}
-        if sensor_entry(sensor).needs == "frames":
-            out["camera_rate_hz"] = raw.get("camera_rate_hz", DEFAULT_CAMERA_RATE_HZ)
-            out["realism"] = raw.get("realism", False)
-            read |= set(_CAMERA_KEYS)
-        preset = _preset_gains(ctrl)
-        if preset is not None:  # the effective gains: given ones over the controller's preset
-            for g in GAIN_NAMES:
-                out[g] = raw.get(g, preset[g])
-                read |= {g} & set(raw)
-        if is_hrnn_controller(ctrl) and "hrnn_models" in raw:
-            out["hrnn_models"] = raw["hrnn_models"]
-            read.add("hrnn_models")
-    out["material"] = raw.get("material", DEFAULT_MATERIAL)
-    out["scatter"] = raw.get("scatter", True)
-    read |= {"material", "scatter"}
-    for key in sorted(k for k in raw if k.startswith("params.")):
-        out[key] = raw[key]
-        read.add(key)
-    out["seed"] = raw["seed"]
-    return out, read
-
-
-@functools.cache
-def _preset_gains(controller: str) -> Mapping[str, float] | None:
-    return controller_gains(controller)
-
-
-def case_id(index: int, options: Mapping[str, Any], width: int = 4) -> str:
-    """``<index>-<8 hex of SHA-256 of the options' canonical JSON>``."""
-    text = json.dumps(options, sort_keys=True, separators=(",", ":"))
-    return f"{index:0{width}d}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
-
-
-def _draws(spec: SweepSpec) -> list[dict[str, float]]:
-    """The uniform draws of each seed replicate: the same at every grid point (paired design)."""
-    out = []
-    for k in range(len(spec.seeds)):
-        rng = np.random.default_rng([spec.draw_seed, k])
-        out.append(
-            {k: round(float(rng.uniform(lo, hi)), 6) for k, (lo, hi) in spec.uniform.items()}
-        )
-    return out
-
-
-def _raw_cases(spec: SweepSpec) -> list[dict[str, Any]]:
-    """Every grid point x seed replicate, before the unread options are dropped."""
-    axes = list(spec.grid.items())
-    draws = _draws(spec)
-    raws = []
-    for point in itertools.product(*(values for _, values in axes)):
-        for k, seed in enumerate(spec.seeds):
-            raw = dict(spec.base)
-            for (key, _), value in zip(axes, point, strict=True):
-                if key == "gains":
-                    raw.update(value)
-                else:
-                    raw[key] = value
-            raw.update(draws[k])
-            raw["seed"] = seed
-            raws.append(raw)
-    return raws
-
-
-def expand(spec: SweepSpec) -> list[Case]:
-    """The cases of ``spec``: the grid's cartesian product (axes in file order, the last
-    varying fastest) times the seeds, options a case does not read dropped, duplicates merged.
-
-    Raises:
-        SweepSpecError: an option that no case reads.
-    """
-    seen: dict[str, int] = {}
-    options: list[dict[str, Any]] = []
-    read_any: set[str] = set()
-    for raw in _raw_cases(spec):
-        eff, read = effective_options(raw)
-        read_any |= read
-        key = json.dumps(eff, sort_keys=True)
-        if key not in seen:
-            seen[key] = len(options)
-            options.append(eff)
-    given = [("base", k) for k in spec.base] + [("monte_carlo.uniform", k) for k in spec.uniform]
-    given += [("grid", k) for k in spec.grid if k != "gains"]
-    for table, key in given + [("grid.gains", g) for g in sorted(_gain_keys(spec.grid))]:
-        if key not in read_any:
-            where = table if table == "grid.gains" else f"{table}.{key}"
-            raise _fail(spec.path, where, f"no case reads it ({_why_unread(key)})")
-    width = max(4, len(str(len(options) - 1)))
-    return [Case(i, case_id(i, o, width), o) for i, o in enumerate(options)]
-
-
-def _why_unread(key: str) -> str:
-    if key in GAIN_NAMES:
-        return "no closed-loop case has a PID-family controller (pi, pid, pid-thesis)"
-    if key in _CAMERA_KEYS:
-        return "no closed-loop case uses the camera sensor"
-    if key == "hrnn_models":
-        return "no closed-loop case has an hrnn-* controller"
-    if key in _CLOSED_LOOP_KEYS:
-        return "no scenario of the sweep is closed-loop"
-    flag = SCENARIO_OPTIONS.get(key, key)
-    readers = [n for n, e in SCENARIOS.items() if key in e.options]
-    return f"{flag} is read by {', '.join(readers) or 'no scenario'}, none of them in the sweep"
-
-
-# ------------------------------------------------------------------------------ case checks
-
-
-def case_params(spec: SweepSpec, options: Mapping[str, Any]) -> Any:
-    """The :class:`twin.params.TwinParams` of a case: the spec's parameter file, its scatter
-    switch and its ``params.*`` overrides."""
-    overrides: dict[str, dict[str, Any]] = {}
-    for key, value in options.items():
-        if key.startswith("params."):
-            _, section, name = key.split(".", 2)
-            overrides.setdefault(section, {})[name] = value
-    file = spec.settings["params_file"]
-    return run_params(
-        spec.resolve(file) if file is not None else None,
-        scatter=bool(options.get("scatter", True)),
-        overrides=overrides,
-    )
-
-
-def scenario_options(spec: SweepSpec, options: Mapping[str, Any]) -> dict[str, Any]:
-    """The builder keywords of a case's scenario (paths resolved against the spec's folder)."""
-    out: dict[str, Any] = {}
-    for key in SCENARIO_OPTIONS:
-        if key in options:
-            out[key] = spec.resolve(options[key]) if key in PATH_KEYS else options[key]
-    return out
-
-
-def _origin(spec: SweepSpec, key: str) -> str:
-    """Where in the file a case option comes from (``grid.theta_deg``, ``base.scenario``)."""
-    if key in _gain_keys(spec.grid):
-        return "grid.gains"
-    for table, keys in (("grid", spec.grid), ("monte_carlo.uniform", spec.uniform)):
-        if key in keys:
-            return f"{table}.{key}"
-    return f"base.{key}"
-
-
-def _mention(key: str) -> str:
-    """How a builder's error names ``key``: its CLI flag, or the parameter's section.field."""
-    if key.startswith("params."):
-        return key.removeprefix("params.")
-    return SCENARIO_OPTIONS.get(key, f"\0{key}")
-
-
-def check_cases(spec: SweepSpec) -> list[Case]:
-    """Expand ``spec`` and build each distinct scenario and parameter set once, so a value out
-    of range fails here (one line with the key), not in the middle of a sweep.
-
-    Raises:
-        SweepSpecError: the first case that cannot be built.
-    """
-    cases = expand(spec)
-    done: set[str] = set()
-
-    def once(what: str, build: Callable[[], Any], keys: list[str], values: dict[str, Any]) -> None:
-        token = json.dumps([what, values], sort_keys=True, default=str)
-        if token in done:
-            return
-        done.add(token)
-        try:
-            build()
-        except TwinError as exc:
-            named = [k for k in keys if _mention(k) in str(exc)] or keys  # the culprit if named
-            shown = ", ".join(f"{_origin(spec, k)} = {values[k]!r}" for k in named) or what
-            raise SweepSpecError(f"{spec.path}: {shown}: {exc}") from None
-
-    for case in cases:
-        o = case.options
-        pkeys = [k for k in o if k.startswith("params.")] + ["scatter"]
-
-        def build_params(o: dict[str, Any] = o) -> Any:
-            return case_params(spec, o)
-
-        once("params", build_params, pkeys, {k: o[k] for k in pkeys})
-        skeys = [k for k in SCENARIO_OPTIONS if k in o]
-        needs = SCENARIOS[o["scenario"]].needs_params
-        values = {k: o[k] for k in ["scenario", *skeys] + (pkeys if needs else [])}
-
-        def build_scenario(o: dict[str, Any] = o, needs: bool = needs) -> Any:
-            params = case_params(spec, o) if needs else None
-            return make_scenario(o["scenario"], params=params, **scenario_options(spec, o))
-
-        once("scenario", build_scenario, ["scenario", *skeys], values)
-    return cases

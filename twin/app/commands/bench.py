@@ -42,6 +42,7 @@ GOALS: dict[str, tuple[str, float]] = {
     "camera_loop_real_time_factor": (">=", 2.0),
     "hrnn_ff_ms_p99": ("<=", 2.0),
     "env_steps_per_s": (">=", 1000.0),
+    "sweep_speedup_2_workers": (">=", 1.8),
 }
 """The speed goals `--check` holds a run to (docs/decisions.md)."""
 
@@ -64,6 +65,9 @@ TABLE: tuple[tuple[str, str], ...] = (
     ("ik_solve_ms_p99", "mink IK, one segment"),
     ("hrnn_ff_ms_p99", "HRNN feed-forward, one 20 ms control step"),
     ("material_fit_s", "default material, full fit"),
+    ("sweep_1_worker_s", "sweep of 8 truth steps (10 s each), 1 worker"),
+    ("sweep_2_workers_s", "... the same 8 cases, 2 workers"),
+    ("sweep_speedup_2_workers", "... 1-worker wall time / 2-worker wall time"),
 )
 """The README's speed table, in order (`--markdown`)."""
 

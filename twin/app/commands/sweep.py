@@ -20,10 +20,11 @@ from twin.run.folder import sigterm_as_interrupt
 __all__ = ["register"]
 
 _EPILOG = """examples:
-  catheter-twin sweep pi_vs_pid.toml --out sweeps/pi-vs-pid
-  catheter-twin sweep pi_vs_pid.toml --out sweeps/pi-vs-pid          # again: resumes
-  catheter-twin sweep scatter.toml --out sweeps/scatter --engine ray --address auto
-  catheter-twin sweep pi_vs_pid.toml --out x --dry-run               # list the cases only
+  catheter-twin sweep pi-vs-pid --out sweeps/pi-vs-pid      # a packaged example
+  catheter-twin sweep pi-vs-pid --out sweeps/pi-vs-pid      # again: resumes, skips what is done
+  catheter-twin sweep my.toml --out sweeps/mine --workers 2
+  catheter-twin sweep my.toml --out sweeps/mine --engine ray --address auto
+  catheter-twin sweep my.toml --out x --dry-run             # check the spec, list its cases
 
 SPEC may name a packaged example instead of a file: {examples}
 the spec format: docs/sweep.md
@@ -80,18 +81,26 @@ def register(sub: argparse._SubParsersAction) -> None:
         "sweep",
         help="a grid / Monte Carlo sweep of runs: one run folder per case, a results table, plots",
         description=(
-            "Run every case of a sweep spec (a TOML file: [base] options, [grid] axes, "
-            "[monte_carlo] seeds) on the twin, one run folder per case under DIR/cases/, then "
-            "write DIR/results.parquet, DIR/results.csv and DIR/plots/. Rerun on the same DIR to "
-            "resume: finished cases are skipped. Exit 0: every case ran; 1: some case failed "
-            "(recorded in the table); 2: bad input, nothing written."
+            "Run every case of a sweep spec (a TOML file: [base] options, [grid] axes,\n"
+            "[monte_carlo] seeds) on the twin, one run folder per case under DIR/cases/, then\n"
+            "write DIR/results.parquet, DIR/results.csv and DIR/plots/. Rerun on the same DIR\n"
+            "to resume: finished cases are skipped.\n\n"
+            "exit 0: every case ran; 1: some case failed (recorded in the table);\n"
+            "2: bad input (nothing written); 130/143: interrupted (the table of what finished)"
         ),
         epilog=_EPILOG.format(examples=", ".join(example_names()) or "(none installed)"),
         formatter_class=DescriptionAndDefaultsFormatter,
     )
-    p.add_argument("spec", help="the sweep spec (TOML; docs/sweep.md), or a packaged example's name")
     p.add_argument(
-        "--out", required=True, help="the sweep folder: new, empty, or this sweep's (resume)"
+        "spec",
+        metavar="SPEC",
+        help="the sweep spec (TOML; docs/sweep.md), or a packaged example's name",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="the sweep folder: new, empty, or this sweep's (resume)",
     )
     p.add_argument(
         "--engine",
@@ -104,12 +113,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--workers",
         type=int,
         default=None,
+        metavar="N",
         help=f"runs at once (default: local one per core, {default_workers()} here; "
         "ray: the cluster's CPUs)",
     )
     p.add_argument(
         "--address",
         default=None,
+        metavar="ADDR",
         help="ray: a running cluster (e.g. auto, ray://HOST:10001); default: start a local one",
     )
     p.add_argument(
