@@ -82,7 +82,8 @@ ANGLE_BOUND_RAD = math.pi
 """Bound of every plane-angle entry: theta <= pi for any tip the tracker can report."""
 TEMPERATURE_BOUNDS_C = (-50.0, 250.0)
 """Bounds of the temperature entries [C], far outside what a wire reaches (ambient + 78 K at
-full duty); a reading outside them is clipped."""
+full duty); a reading outside them is clipped, a NaN one (a failed thermocouple, which the fault
+monitor latches) shows as the upper bound."""
 
 
 def reward(
@@ -315,7 +316,7 @@ class CatheterEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         fault = loop.fault
         info: dict[str, Any] = {
             "t_s": observed.t_s,
-            "duty": loop.duty,
+            "duty": loop.duty.copy(),
             "safety_flags": loop.flags,
             "error_rad": error,
             "temperature_penalty": penalty,
@@ -335,7 +336,8 @@ class CatheterEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = ANGLE_BOUND_RAD
         values = [min(max(v, -a), a) for v in self._last_bend]
         values += self._target_planes
-        values += [min(max(t - KELVIN_OFFSET, t_lo), t_hi) for t in observed.temperature_k.tolist()]
+        for t in observed.temperature_k.tolist():  # a NaN reading (a failed probe) shows hot
+            values.append(min(max(t - KELVIN_OFFSET, t_lo), t_hi) if t == t else t_hi)
         values.append(1.0 if valid else 0.0)
         return np.array(values, dtype=np.float32)
 
