@@ -151,6 +151,7 @@ class ReferenceLoop:
             mujoco.mj_step(tw.model, tw.data, tw._hrnn_every)
             self.update_hrnn(0.0, np.zeros(4))
         tw.data.time = 0.0
+        self.periods = 0
         mujoco.mj_kinematics(tw.model, tw.data)
 
     def strain(self) -> np.ndarray:
@@ -225,6 +226,8 @@ class ReferenceLoop:
             mujoco.mj_step(tw.model, tw.data, n)
             done += n
             self.update_hrnn(n * h, j)
+        self.periods = getattr(self, "periods", 0) + 1
+        tw.data.time = self.periods * tw._substeps * h  # t = n h, not MuJoCo's running sum
         mujoco.mj_kinematics(tw.model, tw.data)
 
 

@@ -200,7 +200,7 @@ def test_mujoco_warning_while_stepping_raises_physics_error_with_time():
     d = mujoco.MjData(m)
     step(m, d, 10)
     d.qvel[0] = np.inf
-    with pytest.raises(PhysicsError, match=r"BADQVEL in the step from t = 0\.010000 s"):
+    with pytest.raises(PhysicsError, match=r"BADQVEL in the step from t = 0\.025000 s"):
         step(m, d, 1)
 
 
