@@ -78,6 +78,17 @@ OVER_TEMPERATURE_BITS = (
 """Over-temperature bit of each tendon, in tendon order."""
 
 _SINGLE_BITS = tuple(f for f in SafetyFlag if f.value and (f.value & (f.value - 1)) == 0)
+_SINGLE_BIT_NAMES = tuple((int(f), f.name or "") for f in _SINGLE_BITS)
+# the bits as plain ints for the per-period arithmetic (IntFlag operators are slow)
+_DUTY_CLAMPED = int(SafetyFlag.DUTY_CLAMPED)
+_DUTY_NAN = int(SafetyFlag.DUTY_NAN)
+_PAIR_CONFLICT = int(SafetyFlag.PAIR_CONFLICT)
+_MEASUREMENT_INVALID = int(SafetyFlag.MEASUREMENT_INVALID)
+_HOLD_EXPIRED = int(SafetyFlag.HOLD_EXPIRED)
+_TEMPERATURE_INVALID = int(SafetyFlag.TEMPERATURE_INVALID)
+_ESTOP = int(SafetyFlag.ESTOP)
+_SLEW_LIMITED = int(SafetyFlag.SLEW_LIMITED)
+_OVER_TEMPERATURE_INTS = tuple(int(f) for f in OVER_TEMPERATURE_BITS)
 
 
 class SafetyGuard:
@@ -182,76 +193,88 @@ class SafetyGuard:
             raise InvalidInput(
                 f"duty must have shape (4,) ({', '.join(TENDON_NAMES)}), got {req.shape}"
             )
-        flags = SafetyFlag.NONE
+        # The rules below on four Python floats and an int word: the same arithmetic as numpy
+        # on 4-vectors at a fifth of the cost (IntFlag arithmetic alone was half of it).
+        flags = 0
 
         if not measurement_valid:
-            flags |= SafetyFlag.MEASUREMENT_INVALID
+            flags |= _MEASUREMENT_INVALID
             if self._invalid_since_s is None:
                 self._invalid_since_s = t_s
             expired = self.max_hold_s is not None and t_s - self._invalid_since_s > self.max_hold_s
             if expired:
-                flags |= SafetyFlag.HOLD_EXPIRED
+                flags |= _HOLD_EXPIRED
             hold = self.invalid_measurement == "hold" and not expired
-            req = self.last_duty.copy() if hold else np.zeros(N)
+            values = self.last_duty.tolist() if hold else [0.0] * N
         else:
             self._invalid_since_s = None
+            values = req.tolist()
 
-        bad = ~np.isfinite(req)
-        if bad.any():
-            flags |= SafetyFlag.DUTY_NAN
-            req[bad] = 0.0
-        clipped = np.clip(req, 0.0, self.max_duty)
-        if np.any(clipped != req):
-            flags |= SafetyFlag.DUTY_CLAMPED
-        req = clipped
+        max_duty = self.max_duty
+        for i, v in enumerate(values):
+            if not math.isfinite(v):
+                flags |= _DUTY_NAN
+                v = 0.0
+            clipped = min(max(v, 0.0), max_duty)
+            if clipped != v:
+                flags |= _DUTY_CLAMPED
+            values[i] = clipped
 
         for plus in (0, 2):
-            a, b = req[plus], req[plus + 1]
+            a, b = values[plus], values[plus + 1]
             if a > 0.0 and b > 0.0:
-                flags |= SafetyFlag.PAIR_CONFLICT
-                req[plus], req[plus + 1] = (
+                flags |= _PAIR_CONFLICT
+                values[plus], values[plus + 1] = (
                     (a, 0.0) if a > b else ((0.0, b) if b > a else (0.0, 0.0))
                 )
 
         if self.max_slew_per_s is not None and self.last_t_s is not None:
             step = self.max_slew_per_s * max(t_s - self.last_t_s, 0.0)
-            limited = np.clip(req, self.last_duty - step, self.last_duty + step)
-            if np.any(limited != req):
-                flags |= SafetyFlag.SLEW_LIMITED
-            req = limited
+            for i, (v, last) in enumerate(zip(values, self.last_duty.tolist(), strict=True)):
+                limited = min(max(v, last - step), last + step)
+                if limited != v:
+                    flags |= _SLEW_LIMITED
+                values[i] = limited
 
+        over = self.over_temperature.tolist()
         if temperatures_k is not None:
             temps = np.asarray(temperatures_k, dtype=float)
             if temps.shape != (N,):
                 raise InvalidInput(f"temperatures_k must have shape (4,), got {temps.shape}")
-            finite = np.isfinite(temps)
-            if not finite.all():
-                flags |= SafetyFlag.TEMPERATURE_INVALID
             limit = self.temperature_limit_k
-            with np.errstate(invalid="ignore"):
-                self.over_temperature |= finite & (temps >= limit)
-                self.over_temperature &= ~(finite & (temps <= limit - self.hysteresis_k))
-            req[~finite] = 0.0
-        req[self.over_temperature] = 0.0
-        for i in np.flatnonzero(self.over_temperature):
-            flags |= OVER_TEMPERATURE_BITS[i]
+            resume = limit - self.hysteresis_k
+            for i, temp in enumerate(temps.tolist()):
+                if not math.isfinite(temp):
+                    flags |= _TEMPERATURE_INVALID
+                    values[i] = 0.0
+                else:  # set at the limit, then cleared at or below limit - hysteresis
+                    if temp >= limit:
+                        over[i] = True
+                    if temp <= resume:
+                        over[i] = False
+            self.over_temperature[:] = over
+        for i, hot in enumerate(over):
+            if hot:
+                values[i] = 0.0
+                flags |= _OVER_TEMPERATURE_INTS[i]
 
         if self.estopped:
-            flags |= SafetyFlag.ESTOP
-            req[:] = 0.0
+            flags |= _ESTOP
+            values = [0.0] * N
 
-        self.last_duty, self.last_t_s = req.copy(), float(t_s)
-        self._count(int(flags))
-        return req, int(flags)
+        safe = np.array(values)
+        self.last_duty, self.last_t_s = safe.copy(), float(t_s)
+        self._count(flags)
+        return safe, flags
 
     def _count(self, flags: int) -> None:
         self.steps += 1
-        for f in _SINGLE_BITS:
-            if flags & f:
-                name = f.name or ""
-                self.flagged_steps[name] += 1
-                if not self._previous & f:
-                    self.events[name] += 1
+        if flags or self._previous:
+            for bit, name in _SINGLE_BIT_NAMES:
+                if flags & bit:
+                    self.flagged_steps[name] += 1
+                    if not self._previous & bit:
+                        self.events[name] += 1
         self._previous = flags
 
     def summary(self) -> dict[str, object]:
