@@ -319,12 +319,14 @@ def _outcomes(rows: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
 
 
-def test_local_and_ray_engines_give_identical_metrics_for_the_same_seeds(tmp_path):
+def test_local_and_ray_engines_give_identical_metrics_for_the_same_seeds(tmp_path, monkeypatch):
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'catheter-twin[ray]')")
     text = SHORT + '[grid]\ncontroller = ["pi", "pid"]\n[monte_carlo]\nseeds = [5]\n'
-    spec = load_spec(write_spec(tmp_path, text))
-    local = run_sweep(spec, tmp_path / "local", engine="local", workers=2, progress=False)
-    ray = run_sweep(spec, tmp_path / "ray", engine="ray", workers=2, progress=False)
+    write_spec(tmp_path, text)
+    monkeypatch.chdir(tmp_path)  # relative paths, as a user types them
+    spec = load_spec("spec.toml")
+    local = run_sweep(spec, Path("local"), engine="local", workers=2, progress=False)
+    ray = run_sweep(spec, Path("ray"), engine="ray", workers=2, progress=False)
     assert local.failed == ray.failed == 0
     a, b = _outcomes(read_rows(tmp_path / "local")), _outcomes(read_rows(tmp_path / "ray"))
     assert len(a) == 2 and a == b

@@ -311,6 +311,10 @@ def open_sweep(spec: SweepSpec, out_dir: Path) -> list[Case]:
         raise SweepFolderError(
             f"output folder {out_dir} exists, is not empty and holds no {SWEEP_FILE}; choose another"
         )
+    if not spec.cases:  # a spec from parse_spec alone: expand and check it here
+        from twin.app.sweep_cases import check_cases
+
+        spec = dataclasses.replace(spec, cases=tuple(check_cases(spec)))
     cases = list(spec.cases)
     try:
         (out_dir / CASES_DIR).mkdir(parents=True, exist_ok=True)
@@ -537,8 +541,10 @@ def run_sweep(
             shutil.rmtree(out_dir / CASES_DIR / case.id, ignore_errors=True)
         skipped = len(rows)
         bar = _Progress(len(todo), skipped, progress)
-        light = dataclasses.replace(spec, cases=())  # each job carries the spec, not every case
-        jobs = [Job(light, case, str(out_dir)) for case in todo]
+        # each job carries the spec (not every case), with absolute paths: a Ray worker on
+        # another node has another working folder
+        light = dataclasses.replace(spec, path=spec.path.resolve(), cases=())
+        jobs = [Job(light, case, str(out_dir.resolve())) for case in todo]
         stream = iter(run_jobs(jobs, engine=engine, workers=workers, address=address))
         try:
             for row in stream:

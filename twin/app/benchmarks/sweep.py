@@ -2,9 +2,11 @@
 
 Both sweeps run in this one benchmark, one after the other, so the machine's load is shared
 between them: the thesis step with the PI on the true tip (truth sensor, per-case plots on, as
-a sweep's default) over seeds 0..7, 10 s simulated each (4 s with ``quick``). The wall times
-include starting the worker processes (spawn: a fresh interpreter importing the twin), which a
-user waits for too; the sweep-level plots are left out (the same serial work in both).
+a sweep's default) over seeds 0..7, 60 s simulated each as ``catheter-twin run step`` (10 s
+with ``quick``). The wall times include starting the worker processes (spawn: a fresh
+interpreter importing the twin, about a second, in parallel), which a user waits for too; the
+sweep-level plots are left out (the same serial work in both). On a 2-core machine shared with
+other work the ratio measures the load as much as the engine.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def run(quick: bool = False) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="catheter-twin-bench-sweep-") as tmp:
         folder = Path(tmp)
         spec = folder / "bench.toml"
-        spec.write_text(_SPEC.format(duration_s=4.0 if quick else 10.0, cases=CASES))
+        spec.write_text(_SPEC.format(duration_s=10.0 if quick else 60.0, cases=CASES))
         one = sweep_wall_s(spec, folder / "one", 1)
         two = sweep_wall_s(spec, folder / "two", 2)
     return {

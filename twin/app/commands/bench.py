@@ -65,7 +65,7 @@ TABLE: tuple[tuple[str, str], ...] = (
     ("ik_solve_ms_p99", "mink IK, one segment"),
     ("hrnn_ff_ms_p99", "HRNN feed-forward, one 20 ms control step"),
     ("material_fit_s", "default material, full fit"),
-    ("sweep_1_worker_s", "sweep of 8 truth steps (10 s each), 1 worker"),
+    ("sweep_1_worker_s", "sweep of 8 thesis steps (truth sensor, 60 s each), 1 worker"),
     ("sweep_2_workers_s", "... the same 8 cases, 2 workers"),
     ("sweep_speedup_2_workers", "... 1-worker wall time / 2-worker wall time"),
 )
