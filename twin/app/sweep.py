@@ -164,13 +164,20 @@ def metrics_of(summary: Mapping[str, Any]) -> dict[str, Any]:
     for key, value in summary.items():
         if key not in _HEADER_KEYS:
             put(key, value)
-    temps = summary.get("max_temperature_c")
-    if isinstance(temps, Mapping) and temps and "peak_temperature_c" not in out:
-        out["peak_temperature_c"] = max(float(v) for v in temps.values())
-    energy = summary.get("energy_j")
-    if isinstance(energy, Mapping) and energy:
-        out["energy_j_total"] = float(sum(float(v) for v in energy.values()))
+    temps = _numbers_in(summary.get("max_temperature_c"))
+    if temps and "peak_temperature_c" not in out:
+        out["peak_temperature_c"] = max(temps)
+    energy = _numbers_in(summary.get("energy_j"))
+    if energy:
+        out["energy_j_total"] = sum(energy)
     return out
+
+
+def _numbers_in(table: Any) -> list[float]:
+    """The numbers of a per-tendon table (none when it is not one)."""
+    if not isinstance(table, Mapping):
+        return []
+    return [float(v) for v in table.values() if isinstance(v, int | float) and v == v]
 
 
 def _row(job: Job, status: str, error: str, wall_s: float, metrics: dict[str, Any]) -> dict:
