@@ -34,8 +34,8 @@ __all__ = [
     "DEFAULT_CONTROLLER",
     "DEFAULT_SENSOR",
     "build_controller",
+    "GAIN_NAMES",
     "controller_gains",
-    "takes_gains",
     "hrnn_models_option",
     "is_hrnn_controller",
     "run_params",
@@ -97,11 +97,6 @@ def controller_gains(name: str) -> dict[str, float] | None:
         return None
     preset = ctrl.planes[0].gains
     return {"kp": preset.kp, "ki": preset.ki, "kd": preset.kd}
-
-
-def takes_gains(name: str) -> bool:
-    """Whether the registered controller ``name`` is built from PID gains."""
-    return controller_gains(name) is not None
 
 
 def build_controller(
