@@ -71,7 +71,8 @@ def _reason_known(m: TipMeasurement) -> bool:
 
 CLEAN_MAX_MM, CLEAN_MEDIAN_MM, CLEAN_BIAS_MM = 0.07, 0.025, 0.01
 """What the tracker reaches on clean renders (2026-12-16 over the 51 poses: max 0.046 mm, median
-0.015 mm, mean error vector 0.004 mm), with a margin; a 0.03 mm bias breaks them."""
+0.015 mm, mean error vector 0.004 mm; with the capsules as 16 x 8 facets 0.055 / 0.016 / 0.005
+mm), with a margin; a 0.03 mm bias breaks them."""
 
 
 def _clean_render_problems(error_vectors_m: list[np.ndarray]) -> list[str]:

@@ -2,7 +2,7 @@
 <mujoco model="catheter">
   <compiler angle="radian"/>
 
-  <option timestep="0.001" integrator="discrete">
+  <option timestep="0.0025" integrator="discrete">
     <flag contact="disable"/>
   </option>
 

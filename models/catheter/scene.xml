@@ -4,7 +4,7 @@
   <compiler angle="radian"/>
 
   <visual>
-    <quality shadowsize="0"/>
+    <quality shadowsize="0" numslices="16" numstacks="8"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
   </visual>
 

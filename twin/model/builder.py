@@ -361,6 +361,11 @@ def _add_rig(spec: mujoco.MjSpec, params: TwinParams) -> None:
     spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
     spec.visual.quality.shadowsize = 0
+    # capsules as 16 x 8 facets, not 28 x 16: llvmpipe's 4x MSAA render of a stereo pair 44 ->
+    # 20 ms, the outline within 2 % of the 0.25 mm radius, the tracker's errors over its 51
+    # poses 0.055 / 0.016 mm max / median (were 0.046 / 0.015; docs/decisions.md)
+    spec.visual.quality.numslices = 16
+    spec.visual.quality.numstacks = 8
     backdrop = spec.add_material(name="backdrop_white", rgba=list(WHITE))
     backdrop.emission = 0.6
     backdrop.specular = 0.0
