@@ -132,6 +132,10 @@ def test_bench_goals_and_the_readme_table():
         "camera_loop_real_time_factor": 4.0,
         "hrnn_ff_ms_p99": 1.0,
         "env_steps_per_s": 1500.0,
+        "step_truth_real_time_factor": 120.0,
+        "step_camera_real_time_factor": 5.0,
+        "step_camera_realism_real_time_factor": 4.0,
+        "sweep_speedup_2_workers": 1.9,
     }
     assert check_goals(good) == []
     bad = {**good, "loop_real_time_factor": 12.0}

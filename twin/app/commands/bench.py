@@ -37,6 +37,9 @@ def collect(quick: bool, only: list[str] | None = None) -> dict[str, object]:
 
 GOALS: dict[str, tuple[str, float]] = {
     "loop_real_time_factor": (">=", 20.0),
+    "step_truth_real_time_factor": (">=", 100.0),
+    "step_camera_real_time_factor": (">=", 4.0),
+    "step_camera_realism_real_time_factor": (">=", 3.0),
     "loop_cost_over_plain_mj_step": ("<=", 1.5),
     "tracker_ms_per_pair": ("<", 5.0),
     "camera_loop_real_time_factor": (">=", 2.0),
