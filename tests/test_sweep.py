@@ -30,9 +30,9 @@ from twin.app.sweep import (
     run_sweep,
     worker_environment,
 )
-from twin.app.sweep_cases import expand
+from twin.app.sweep_cases import expand, load_spec
 from twin.app.sweep_engines import local_jobs
-from twin.app.sweep_spec import example_names, load_spec
+from twin.app.sweep_spec import example_names
 
 SHORT = """
 [base]

@@ -108,7 +108,7 @@ def build_controller(
     """A controller object from a registry name, or the object itself.
 
     The HRNN feed-forward controllers (``hrnn-*``) get the identified plane models
-    (:func:`twin.app.identify.load_plane_models`: ``hrnn_models`` or the packaged ones) and the
+    (:func:`twin.app.plane_models.load_plane_models`: ``hrnn_models`` or the packaged ones) and the
     thermal parameters of ``params``. ``gains`` (any of ``kp``, ``ki``, ``kd``, SI) replace the
     preset gains of a PID-family controller, both planes; the ones not named keep the preset.
 
@@ -133,7 +133,7 @@ def build_controller(
             merged = {**preset, **gains}
             return make_controller(controller, gains=PidGains(**merged, provenance="given"))
         if is_hrnn_controller(controller):
-            from twin.app.identify import load_plane_models
+            from twin.app.plane_models import load_plane_models
 
             p = params if params is not None else load_params()
             models = load_plane_models(p, hrnn_models)

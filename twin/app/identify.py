@@ -17,10 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from twin.app.plane_models import PACKAGED_MODEL_DIR, load_plane_models, model_file
 from twin.errors import DataFileError, InvalidInput
 from twin.io.replay import load_recorded_log
 from twin.kinematics import plane_angles
-from twin.params import KELVIN_OFFSET, PACKAGE_DATA_DIR, TENDON_NAMES, TwinParams
+from twin.params import KELVIN_OFFSET, TENDON_NAMES, TwinParams
 from twin.run.scenarios import Scenario, duty_table_scenario
 from twin.sma.identify import PLANES, PairModel, PlaneRecord, identify_plane
 from twin.sma.material import load_material
@@ -33,6 +34,9 @@ __all__ = [
     "continuous_table",
     "plane_record",
     "run_identification",
+    "PACKAGED_MODEL_DIR",
+    "load_plane_models",
+    "model_file",
 ]
 
 PLANE_TENDONS = {"xz": (0, 1), "yz": (2, 3)}
@@ -260,46 +264,3 @@ def run_identification(
     extra: dict[str, Any] = {"sensor": sensor if from_logs is None else None, "twin_seed": seed}
     model.metadata.update(extra)
     return model
-
-
-PACKAGED_MODEL_DIR = PACKAGE_DATA_DIR / "identified"
-"""The models shipped with the package: ``catheter-twin identify`` on the default twin (seed 0),
-through the cameras (their metadata says how they were made)."""
-
-
-def model_file(model_dir: Path, plane: str) -> Path:
-    """Where a folder keeps the model of ``plane``: ``hrnn_<plane>.npz``."""
-    return Path(model_dir) / f"hrnn_{plane}.npz"
-
-
-def load_plane_models(params: TwinParams, model_dir: Path | None = None) -> dict[str, PairModel]:
-    """Both planes' identified models from ``model_dir`` (default: the packaged ones).
-
-    Raises:
-        DataFileError: a model is missing, not an identified pair, of the other plane, or made
-            for another tube (its geometry differs from ``params``): one line naming the command
-            that makes it.
-    """
-    from twin.sma.identify import load_pair_model
-
-    folder = PACKAGED_MODEL_DIR if model_dir is None else Path(model_dir)
-    expected = PairGeometry.from_params(params)
-    models = {}
-    for plane in PLANES:
-        path = model_file(folder, plane)
-        make = f"make it with: catheter-twin identify --plane {plane} --out {path}"
-        if not path.is_file():
-            raise DataFileError(f"no identified model {path}; {make}")
-        model = load_pair_model(path, plane)
-        g = model.geometry
-        same = all(
-            math.isclose(getattr(g, k), getattr(expected, k), rel_tol=1e-9)
-            for k in ("stiffness_pa", "length_m", "offset_m", "prestrain")
-        )
-        if not same:
-            raise DataFileError(
-                f"{path} was identified for another tube ({g}, these parameters give "
-                f"{expected}); {make}"
-            )
-        models[plane] = model
-    return models

@@ -9,11 +9,13 @@ those options, stable for the same spec.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import itertools
 import json
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,13 +29,22 @@ from twin.app.compose import (
     is_hrnn_controller,
     run_params,
 )
-from twin.app.sweep_spec import PATH_KEYS, Case, SweepSpec, SweepSpecError, gain_keys, spec_error
+from twin.app.sweep_spec import (
+    PATH_KEYS,
+    Case,
+    SweepSpec,
+    SweepSpecError,
+    gain_keys,
+    read_spec,
+    spec_error,
+)
 from twin.errors import TwinError
 from twin.run.scenarios import SCENARIO_OPTIONS, SCENARIOS, make_scenario
 from twin.run.sensors import sensor_entry
 from twin.sma.material import DEFAULT_MATERIAL
 
 __all__ = [
+    "load_spec",
     "effective_options",
     "case_id",
     "expand",
@@ -260,3 +271,14 @@ def check_cases(spec: SweepSpec) -> list[Case]:
 
         once("scenario", build_scenario, ["scenario", *skeys], values)
     return cases
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and check the sweep spec at ``path`` (or a packaged example's name) and expand its
+    cases, each built once to check it (:func:`check_cases`): what a sweep runs.
+
+    Raises:
+        SweepSpecError: an unreadable file, invalid TOML, or any invalid key, value or case.
+    """
+    spec = read_spec(path)
+    return dataclasses.replace(spec, cases=tuple(check_cases(spec)))

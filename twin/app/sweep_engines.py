@@ -29,7 +29,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from twin.app.sweep import Job, failed_row, run_case, worker_environment
+from twin.app.sweep_worker import Job, failed_row, run_case, worker_environment
 from twin.errors import InvalidInput
 
 __all__ = [

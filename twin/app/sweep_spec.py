@@ -16,15 +16,14 @@ A spec (docs/sweep.md has the full reference)::
     [monte_carlo.uniform]                  # optional: drawn once per seed replicate
     phi_deg = [0.0, 90.0]
 
-:func:`load_spec` reads and checks everything before anything is written (unknown keys, wrong
-types, empty axes, NaN, unknown names, values out of range, missing files: one
-:class:`SweepSpecError` naming the file and the key); :mod:`twin.app.sweep_cases` turns it into
-:class:`Case` objects.
+:func:`read_spec` (and :func:`twin.app.sweep_cases.load_spec`, which adds the cases) reads and
+checks everything before anything is written (unknown keys, wrong types, empty axes, NaN,
+unknown names, values out of range, missing files: one :class:`SweepSpecError` naming the file
+and the key); :mod:`twin.app.sweep_cases` turns it into :class:`Case` objects.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -54,7 +53,7 @@ __all__ = [
     "EXAMPLES_DIR",
     "example_names",
     "resolve_spec",
-    "load_spec",
+    "read_spec",
     "parse_spec",
     "spec_error",
     "gain_keys",
@@ -150,7 +149,7 @@ class SweepSpec:
         canonical: The spec as plain JSON (what a sweep folder records and compares), with the
             SHA-256 of every file it names.
         cases: Its cases (:func:`twin.app.sweep_cases.check_cases`), filled in by
-            :func:`load_spec`.
+            :func:`twin.app.sweep_cases.load_spec`.
     """
 
     path: Path
@@ -192,9 +191,10 @@ def resolve_spec(name_or_path: str | Path) -> Path:
     return example if example.is_file() else path
 
 
-def load_spec(path: str | Path) -> SweepSpec:
+def read_spec(path: str | Path) -> SweepSpec:
     """Read and check the sweep spec at ``path`` (or a packaged example's name, see
-    :func:`example_names`); every case is built once to check it.
+    :func:`example_names`): its keys and values; its cases are expanded and built by
+    :func:`twin.app.sweep_cases.load_spec`.
 
     Raises:
         SweepSpecError: an unreadable file, invalid TOML, or any invalid key or value.
@@ -213,10 +213,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepSpecError(f"{path}: not valid TOML: {exc}") from None
-    from twin.app.sweep_cases import check_cases  # it imports this module
-
-    spec = parse_spec(data, path)
-    return dataclasses.replace(spec, cases=tuple(check_cases(spec)))
+    return parse_spec(data, path)
 
 
 def spec_error(path: Path, key: str, what: str) -> SweepSpecError:

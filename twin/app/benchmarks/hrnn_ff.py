@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from controllers.hrnn_ff import HrnnFeedForwardController
-from twin.app.identify import load_plane_models
+from twin.app.plane_models import load_plane_models
 from twin.measurement import Reference, TipMeasurement
 from twin.params import TwinParams
 from twin.thermal.twolag import TwoLagThermal

@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from twin.app.sweep import run_sweep
-from twin.app.sweep_spec import load_spec
+from twin.app.sweep_cases import load_spec
 
 __all__ = ["run", "sweep_wall_s", "CASES"]
 
