@@ -8,7 +8,7 @@ held and only the physics step varies), and reports, against the h = 1 ms run:
 - closed loop, truth sensor: the thesis step (60, 45 deg) under ``pi`` and ``pid-thesis``, and the
   circle under ``pid``;
 
-the largest distance of the bend vector (theta cos phi, theta sin phi) [deg] from the reference
+the largest distance of the plane angles (theta sin phi, theta cos phi) [deg] from the reference
 over the run, the closed-loop metrics, the peak temperature and the real-time factor. The choice
 and its table are in docs/decisions.md (2026-12-16, "physics step").
 """
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from twin.errors import InvalidInput
+from twin.kinematics import plane_angles
 from twin.params import TwinParams
 
 __all__ = [
@@ -33,7 +34,6 @@ __all__ = [
     "BAR_DEG",
     "timestep_params",
     "study",
-    "bend_vectors",
     "markdown_table",
 ]
 
@@ -63,10 +63,10 @@ def timestep_params(base: TwinParams, timestep_s: float) -> TwinParams:
     return base.replace(sim={"timestep_s": timestep_s}, loop={"hrnn_update_steps": every})
 
 
-def bend_vectors(theta_deg: np.ndarray, phi_deg: np.ndarray) -> np.ndarray:
-    """(theta cos phi, theta sin phi) [deg]: a distance that is not singular at theta = 0."""
-    phi = np.radians(phi_deg)
-    return np.stack([theta_deg * np.cos(phi), theta_deg * np.sin(phi)], axis=1)
+def _plane_angles_deg(theta_rad: np.ndarray, phi_rad: np.ndarray) -> np.ndarray:
+    """Rows of the plane angles (theta_xz, theta_yz) [deg] (:func:`twin.kinematics.plane_angles`):
+    their distance is the bend-vector distance, not singular at theta = 0."""
+    return np.degrees(np.column_stack(plane_angles(theta_rad, phi_rad)))
 
 
 def _open_loop(params: TwinParams, seconds: float) -> tuple[np.ndarray, float]:
@@ -76,32 +76,33 @@ def _open_loop(params: TwinParams, seconds: float) -> tuple[np.ndarray, float]:
     n = round(seconds / tw.control_period_s)
     on = round(n * 2 / 3)
     duty, off = np.array([0.75, 0.0, 0.0, 0.0]), np.zeros(4)
-    rows = []
+    bends = []
     t0 = time.perf_counter()
     for k in range(n):
         tw.step(duty if k < on else off)
-        theta, phi = tw.bend()
-        rows.append((math.degrees(theta), math.degrees(phi)))
+        bends.append(tw.bend())
     rtf = seconds / (time.perf_counter() - t0)
-    arr = np.array(rows)
-    return bend_vectors(arr[:, 0], arr[:, 1]), rtf
+    theta, phi = np.array(bends).T
+    return _plane_angles_deg(theta, phi), rtf
 
 
 def _closed_loop(
-    params: TwinParams, scenario: str, controller: str, seconds: float | None
+    params: TwinParams, scenario: str, controller: str, seconds: float
 ) -> tuple[np.ndarray, dict[str, Any]]:
+    """``scenario`` under ``controller`` with the truth sensor; the step lasts ``seconds``."""
     from twin.app.compose import run_on_twin
     from twin.records.log import read_log
-    from twin.run.scenarios import make_scenario, step_scenario
+    from twin.run.scenarios import make_scenario
 
-    sc = step_scenario(duration_s=seconds) if scenario == "step" and seconds else None
-    sc = sc or make_scenario(scenario, params)
+    options = {"duration_s": seconds} if scenario == "step" else {}
+    sc = make_scenario(scenario, params, **options)
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_on_twin(
             sc, params, Path(tmp) / "run", controller, sensor="truth", video=False, progress=False
         )
         log, _ = read_log(Path(tmp) / "run" / "log.h5")
-    return bend_vectors(log["theta_deg"], log["phi_deg"]), summary
+    bend = _plane_angles_deg(np.radians(log["theta_deg"]), np.radians(log["phi_deg"]))
+    return bend, summary
 
 
 def _distance(a: np.ndarray, b: np.ndarray) -> float:
@@ -134,9 +135,7 @@ def study(
         row["open_loop_max_difference_deg"] = _distance(bend, reference["open"])
         for scenario, controller in CLOSED_LOOP_CASES:
             key = f"{scenario}_{controller}"
-            bend, summary = _closed_loop(
-                params, scenario, controller, seconds if scenario == "step" else None
-            )
+            bend, summary = _closed_loop(params, scenario, controller, seconds)
             reference.setdefault(key, bend)
             row[f"{key}_max_difference_deg"] = _distance(bend, reference[key])
             row[f"{key}_real_time_factor"] = float(summary["real_time_factor"])

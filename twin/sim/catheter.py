@@ -294,7 +294,7 @@ class Twin:
             self.current_a = self._check_inputs(current_a, "current", MAX_CURRENT_A, " A")  # type: ignore[arg-type]
             self._current_squared = self.current_a**2
             self.duty = np.minimum(self._current_squared / i_max**2, 1.0)
-        h = self.params.sim.timestep_s
+        h = self._h
         start = float(self.data.time)
         model, data = self.model, self.data
         self._begin_updates()
