@@ -38,7 +38,10 @@ def test_open_loop_run_writes_log_summary_and_plots(tmp_path):
     np.testing.assert_allclose(log["duty"][0:50, 0], 0.5)
     assert log["duty"][50, 0] == 0.0 and log["duty"][50, 2] == 0.5
     assert "<mujoco" in attrs["model_xml"] and "tube" in json.loads(attrs["params_json"])
-    assert json.loads((out / "summary.json").read_text())["complete"] is True
+    written = json.loads((out / "summary.json").read_text())
+    assert written["complete"] is True
+    # the rig's orientation to gravity, for every comparison with the thesis (no gravity there)
+    assert written["orientation"] == "tip-up" and written["gravity_m_s2"] == [0.0, 0.0, -9.81]
     for png in ("bend_temperature_current.png", "stress_strain.png"):
         assert (out / png).stat().st_size > 10_000
 

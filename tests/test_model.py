@@ -1,5 +1,6 @@
 """The MJCF catheter: committed files, structure, and its statics against the analytic arc."""
 
+import json
 import math
 import warnings
 from pathlib import Path
@@ -161,8 +162,38 @@ def test_pulled_tendon_shortens_by_a_theta_and_antagonist_lengthens(arc_results)
         assert np.all(np.abs(dl[others]) < 0.01 * A * theta)
 
 
+@pytest.mark.parametrize(
+    ("orientation", "gravity"),
+    [
+        ("tip-up", [0.0, 0.0, -9.81]),
+        ("tip-down", [0.0, 0.0, 9.81]),
+        ("horizontal-x", [-9.81, 0.0, 0.0]),
+        ("horizontal-y", [0.0, -9.81, 0.0]),
+        ("none", [0.0, 0.0, 0.0]),
+    ],
+)
+def test_each_orientation_builds_its_gravity_into_the_model(orientation, gravity):
+    p = PARAMS.replace(rig={"orientation": orientation})
+    np.testing.assert_array_equal(compile_scene(p).opt.gravity, gravity)
+    # the text of the MJCF says it too (the default, MuJoCo's own, is left out of the file)
+    m = mujoco.MjModel.from_xml_string(catheter_xml(p))
+    np.testing.assert_array_equal(m.opt.gravity, gravity)
+
+
+def test_orientation_none_is_the_thesis_arc_and_tip_up_bends_further():
+    """At the tension of the analytic 45 deg arc (2.8): 45.1 deg without gravity (the chain's
+    own error), 47.3 deg with the tube pointing up (its weight adds to the moment)."""
+    none = arc_check(PARAMS, (45.0,), ("xz+",))[0]
+    assert none.orientation == "none"
+    assert none.theta_deg == pytest.approx(45.1, abs=0.05)
+    up = arc_check(PARAMS, (45.0,), ("xz+",), orientation=PARAMS.rig.orientation)[0]
+    assert up.orientation == "tip-up"
+    assert up.theta_deg == pytest.approx(47.3, abs=0.05)
+    assert up.tension_n == none.tension_n
+
+
 def test_two_equal_tensions_bend_to_phi_45():
-    p = PARAMS.replace(sim={"gravity_m_s2": (0.0, 0.0, 0.0)})
+    p = PARAMS.replace(rig={"orientation": "none"})
     m = compile_scene(p)
     d = mujoco.MjData(m)
     tension = tension_for_angle(p, math.radians(30))
@@ -174,7 +205,7 @@ def test_two_equal_tensions_bend_to_phi_45():
 
 def test_gravity_sag_of_horizontal_tube_matches_beam_formula():
     g = 9.81
-    p = PARAMS.replace(sim={"gravity_m_s2": (-g, 0.0, 0.0)})
+    p = PARAMS.replace(rig={"orientation": "horizontal-x", "gravity_m_s2": g})
     m = compile_scene(p)
     d = mujoco.MjData(m)
     settle(m, d, np.zeros(4), tol_rad_s=1e-10)
@@ -223,3 +254,11 @@ def test_a_tip_ball_larger_than_the_last_link_still_compiles():
     p = PARAMS.replace(rig={"tip_marker_diameter_m": 6e-3})
     m = compile_scene(p)
     assert m.geom("tip_marker").size[0] == pytest.approx(3e-3)
+
+
+def test_the_arc_check_summary_states_its_orientation(tmp_path):
+    from twin.run.arc import run_arc
+
+    summary = run_arc(PARAMS, tmp_path)  # PARAMS are tip-up; the analytic arc has no weight
+    assert summary["orientation"] == "none" and summary["gravity_m_s2"] == [0.0, 0.0, 0.0]
+    assert json.loads((tmp_path / "summary.json").read_text())["orientation"] == "none"

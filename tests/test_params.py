@@ -7,6 +7,7 @@ import pytest
 from twin.errors import InvalidParameter, TwinError, UnknownName
 from twin.params import (
     DEFAULT_PARAMS_FILE,
+    ORIENTATIONS,
     TubeParams,
     TwinParams,
     load_params,
@@ -29,7 +30,7 @@ def test_default_file_equals_defaults():
 
 
 def test_toml_round_trip(tmp_path):
-    p = TwinParams().replace(sim={"n_segments": 12, "gravity_m_s2": (0.0, -9.81, 0.0)})
+    p = TwinParams().replace(sim={"n_segments": 12}, rig={"orientation": "horizontal-y"})
     save_params(p, tmp_path / "p.toml")
     assert load_params(tmp_path / "p.toml") == p
 
@@ -43,7 +44,14 @@ def test_toml_round_trip(tmp_path):
         ("sim", "n_segments", 2.5, "sim.n_segments = 2.5: expected an integer"),
         ("sim", "integrator", "rk4", "sim.integrator = 'rk4': expected one of discrete"),
         ("tendon", "prestrain", "a lot", "tendon.prestrain = 'a lot': expected a number"),
-        ("sim", "gravity_m_s2", (0.0, 9.81), "expected a list of 3 numbers"),
+        (
+            "rig",
+            "orientation",
+            "upright",
+            "rig.orientation = 'upright': expected one of tip-up, tip-down, horizontal-x, "
+            "horizontal-y, none$",
+        ),
+        ("rig", "gravity_m_s2", 0.0, r"rig.gravity_m_s2 = 0.0 m/s\^2: allowed range \(0.0"),
     ],
 )
 def test_invalid_values_name_field_value_and_range(section, key, value, match):
@@ -107,3 +115,65 @@ def test_camera_names_must_be_the_two_rig_cameras():
     cams = (p.rig.cameras[0], p.rig.cameras[0])
     with pytest.raises(InvalidParameter, match="rig.cameras"):
         p.replace(rig={"cameras": cams})
+
+
+@pytest.mark.parametrize(
+    ("orientation", "gravity"),
+    [
+        ("tip-up", (0.0, 0.0, -9.81)),
+        ("tip-down", (0.0, 0.0, 9.81)),
+        ("horizontal-x", (-9.81, 0.0, 0.0)),
+        ("horizontal-y", (0.0, -9.81, 0.0)),
+        ("none", (0.0, 0.0, 0.0)),
+    ],
+)
+def test_orientation_names_the_gravity_vector(orientation, gravity):
+    rig = TwinParams().replace(rig={"orientation": orientation}).rig
+    assert rig.gravity_vector_m_s2 == gravity
+    assert rig.orientation_description.startswith(f"{orientation}: ")
+    assert "gravity (" in rig.orientation_description
+
+
+def test_default_orientation_is_tip_up_as_before():
+    p = load_params()
+    assert p.rig.orientation == "tip-up"
+    assert p.rig.gravity_vector_m_s2 == (0.0, 0.0, -9.81)
+    assert set(ORIENTATIONS) == {"tip-up", "tip-down", "horizontal-x", "horizontal-y", "none"}
+
+
+def test_a_bad_orientation_in_a_file_is_one_line_naming_the_choices(tmp_path, capsys):
+    from twin.app.cli import main
+
+    f = tmp_path / "p.toml"
+    f.write_text('[rig]\norientation = "sideways"\n')
+    with pytest.raises(InvalidParameter, match="rig.orientation = 'sideways': expected one of"):
+        load_params(f)
+    assert main(["run", "arc", "--params", str(f), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "rig.orientation = 'sideways'" in err[0] and "tip-up" in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(
+    ("vector", "orientation"),
+    [([0.0, 0.0, -9.81], "tip-up"), ([0.0, 0.0, 0.0], "none"), ([-9.81, 0.0, 0.0], "horizontal-x")],
+)
+def test_a_former_sim_gravity_vector_reads_as_its_orientation(vector, orientation):
+    """Files and logs written before ``rig.orientation`` (``params_json`` of a recorded run)."""
+    data = TwinParams().to_dict()
+    del data["rig"]["orientation"], data["rig"]["gravity_m_s2"]
+    data["sim"]["gravity_m_s2"] = vector
+    p = TwinParams.from_dict(data)
+    assert p.rig.orientation == orientation
+    assert p.rig.gravity_vector_m_s2 == tuple(vector)
+
+
+def test_a_former_sim_gravity_vector_that_names_no_orientation_is_refused():
+    data = {"sim": {"gravity_m_s2": [0.0, 5.0, -8.0]}}
+    with pytest.raises(InvalidParameter, match=r"sim.gravity_m_s2 = .*rig.orientation \(one of"):
+        TwinParams.from_dict(data)
+    data = {"sim": {"gravity_m_s2": [0.0, 0.0, 0.0]}, "rig": {"orientation": "tip-up"}}
+    with pytest.raises(InvalidParameter, match="disagrees with params.rig.orientation"):
+        TwinParams.from_dict(data)
+    with pytest.raises(InvalidParameter, match="unknown key.*gravity_m_s2"):
+        TwinParams().replace(sim={"gravity_m_s2": (0.0, 0.0, 0.0)})

@@ -139,7 +139,7 @@ def test_steady_bend_agrees_with_quasi_static_pcb_scheme(material, active, passi
     from twin.sma.hrnn import ThreePhaseState
     from twin.sma.pcb import AntagonisticPair
 
-    params = PARAMS.replace(loop={"scatter": False}, sim={"gravity_m_s2": (0.0, 0.0, 0.0)})
+    params = PARAMS.replace(loop={"scatter": False}, rig={"orientation": "none"})
     tw = Twin(params, material, seed=0)
     pair = AntagonisticPair(material, material, params)
     t_amb = params.thermal.ambient_temperature_k

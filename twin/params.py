@@ -35,6 +35,7 @@ __all__ = [
     "ThermalParams",
     "CameraParams",
     "RigParams",
+    "ORIENTATIONS",
     "SimParams",
     "LoopParams",
     "TwinParams",
@@ -415,9 +416,29 @@ def _default_cameras() -> tuple[CameraParams, ...]:
     )
 
 
+ORIENTATIONS: dict[str, tuple[tuple[float, float, float], str]] = {
+    "tip-up": ((0.0, 0.0, -1.0), "tube vertical, tip up (the base frame's +z points up)"),
+    "tip-down": ((0.0, 0.0, 1.0), "tube vertical, hanging from its clamp (+z points down)"),
+    "horizontal-x": ((-1.0, 0.0, 0.0), "tube horizontal, +x up (its weight bends it towards xz-)"),
+    "horizontal-y": ((0.0, -1.0, 0.0), "tube horizontal, +y up (its weight bends it towards yz-)"),
+    "none": ((0.0, 0.0, 0.0), "no gravity, as in the thesis' models (2.8, 2.36-2.39)"),
+}
+"""The rig's orientation to gravity: name -> (direction of gravity in the base frame, what it
+means). The base frame has z along the straight tube (away from the clamp), x towards the ``xz+``
+tendon, y towards ``yz+``."""
+
+
+def _orientation_vector(orientation: str, magnitude_m_s2: float) -> tuple[float, float, float]:
+    """Gravity [m/s^2] in the base frame: exact zeros where the direction has none (no -0.0)."""
+    direction = ORIENTATIONS[orientation][0]
+    gx, gy, gz = (magnitude_m_s2 * c if c else 0.0 for c in direction)
+    return (gx, gy, gz)
+
+
 @dataclass(frozen=True)
 class RigParams(_Section):
-    """The camera rig: cameras, backdrop, lights, catheter assembly visuals (section 2.9)."""
+    """The camera rig: cameras, backdrop, lights, catheter assembly visuals (section 2.9), and how
+    the catheter is mounted with respect to gravity (``orientation``)."""
 
     section_name = "rig"
     cameras: tuple[CameraParams, ...] = field(
@@ -433,6 +454,23 @@ class RigParams(_Section):
         3.4e-3, "m", 0.0, 0.01, "black tip marker (section 2.9: black tip)", lo_open=True
     )
     light_intensity: float = _p(0.45, "1", 0.0, 1.0, "even lighting of white body on white")
+    orientation: str = field(
+        default="tip-up",
+        metadata={
+            "choices": tuple(ORIENTATIONS),
+            "unit": "",
+            "source": "assumption: the tube mounted pointing up (the thesis' models have no "
+            "gravity: 'none'); twin.params.ORIENTATIONS",
+        },
+    )
+    gravity_m_s2: float = _p(
+        9.81,
+        "m/s^2",
+        0.0,
+        100.0,
+        "standard gravity; its direction follows rig.orientation",
+        lo_open=True,
+    )
 
     def _check_consistency(self) -> None:
         names = [c.name for c in self.cameras]
@@ -440,6 +478,20 @@ class RigParams(_Section):
             raise InvalidParameter(
                 f"rig.cameras: names {names} must be exactly {', '.join(CAMERA_NAMES)}"
             )
+
+    @property
+    def gravity_vector_m_s2(self) -> tuple[float, float, float]:
+        """Gravity [m/s^2] in the base frame, from ``orientation`` (the MJCF's ``gravity``)."""
+        return _orientation_vector(self.orientation, self.gravity_m_s2)
+
+    @property
+    def orientation_description(self) -> str:
+        """One line for reports: the orientation, what it means, and its gravity vector."""
+        gx, gy, gz = self.gravity_vector_m_s2
+        return (
+            f"{self.orientation}: {ORIENTATIONS[self.orientation][1]}; "
+            f"gravity ({gx:g}, {gy:g}, {gz:g}) m/s^2 in the base frame"
+        )
 
     def camera(self, name: str) -> CameraParams:
         for c in self.cameras:
@@ -463,9 +515,6 @@ class SimParams(_Section):
     integrator: str = field(default="discrete", metadata={"choices": INTEGRATORS, "unit": ""})
     damping_time_constant_s: float = _p(
         0.01, "s", 0.0, 1.0, "stiffness-proportional damping b = tau k (zeta_1 ~ 0.5)"
-    )
-    gravity_m_s2: tuple[float, float, float] = _p(
-        (0.0, 0.0, -9.81), "m/s^2", -100.0, 100.0, "tube mounted along +z, pointing up"
     )
 
 
@@ -507,10 +556,56 @@ class TwinParams(_Section):
     sim: SimParams = field(default_factory=SimParams)
     loop: LoopParams = field(default_factory=LoopParams)
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str | None = None) -> Self:
+        return super().from_dict(_upgrade_legacy_gravity(data, where or cls.section_name), where)
+
     @property
     def tube_tendon_stiffness_pa(self) -> float:
         """K_tube = E I / (a^2 A) [Pa] (2.42), 10.9 GPa."""
         return self.tube.bending_stiffness_nm2 / (self.tendon.offset_m**2 * self.tendon.area_m2)
+
+
+def _upgrade_legacy_gravity(data: Mapping[str, Any], where: str) -> Mapping[str, Any]:
+    """Read the former ``sim.gravity_m_s2`` vector (files and logs written before
+    ``rig.orientation``) as the orientation it names; a vector that names none is refused."""
+    sim = data.get("sim") if isinstance(data, Mapping) else None
+    if not isinstance(sim, Mapping) or "gravity_m_s2" not in sim:
+        return data
+    key = f"{where}.sim.gravity_m_s2"
+    value = sim["gravity_m_s2"]
+    if (
+        not isinstance(value, list | tuple)
+        or len(value) != 3
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        raise InvalidParameter(f"{key} = {value!r}: expected a list of 3 numbers")
+    vec = tuple(float(v) for v in value)
+    magnitude = math.sqrt(sum(v * v for v in vec))
+    if magnitude == 0.0:
+        orientation, magnitude = "none", RigParams().gravity_m_s2
+    else:
+        unit = tuple(v / magnitude for v in vec)
+        named = [n for n, (d, _) in ORIENTATIONS.items() if d == tuple(round(u, 12) for u in unit)]
+        if not named:
+            raise InvalidParameter(
+                f"{key} = {list(vec)!r}: no longer a parameter, and this vector is none of the "
+                f"orientations; set rig.orientation (one of {', '.join(ORIENTATIONS)}) and "
+                "rig.gravity_m_s2 (the magnitude)"
+            )
+        orientation = named[0]
+    rig = data.get("rig", {})
+    rig = rig if isinstance(rig, Mapping) else {}
+    for name, want in (("orientation", orientation), ("gravity_m_s2", magnitude)):
+        if name in rig and rig[name] != want:
+            raise InvalidParameter(
+                f"{key} = {list(vec)!r} disagrees with {where}.rig.{name} = {rig[name]!r}; "
+                "give only rig.orientation and rig.gravity_m_s2"
+            )
+    out = dict(data)
+    out["sim"] = {k: v for k, v in sim.items() if k != "gravity_m_s2"}
+    out["rig"] = {**rig, "orientation": orientation, "gravity_m_s2": magnitude}
+    return out
 
 
 def load_params(path: str | Path | None = None) -> TwinParams:

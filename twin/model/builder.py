@@ -251,7 +251,7 @@ def build_catheter_spec(params: TwinParams, segments: int = 1) -> mujoco.MjSpec:
         "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
         "euler": mujoco.mjtIntegrator.mjINT_EULER,
     }[params.sim.integrator]
-    opt.gravity = list(params.sim.gravity_m_s2)
+    opt.gravity = list(params.rig.gravity_vector_m_s2)
     opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT  # the tube touches nothing
 
     classes = _add_catheter_classes(spec, lay, params)

@@ -67,6 +67,7 @@ class ArcResult:
     tip_error_percent_l: float
     theta_deg: float
     tendon_length_change_m: tuple[float, float, float, float]
+    orientation: str
 
 
 def arc_check(
@@ -74,14 +75,17 @@ def arc_check(
     angles_deg: tuple[float, ...] = (15.0, 45.0, 90.0),
     tendons: tuple[str, ...] = TENDON_NAMES,
     *,
-    gravity: bool = False,
+    orientation: str = "none",
 ) -> list[ArcResult]:
     """Settle each tendon at the tension of each analytic angle; compare with the arc.
 
-    Gravity is switched off by default, since the analytic arc has no weight.
+    Args:
+        orientation: The rig's orientation to gravity to settle in (``rig.orientation``):
+            ``"none"`` by default, since the analytic arc (2.8) has no weight; pass
+            ``params.rig.orientation`` for the parameters' own (tip-up: 47.3 deg instead of
+            45.1 deg at the 45 deg tension).
     """
-    if not gravity:
-        params = params.replace(sim={"gravity_m_s2": (0.0, 0.0, 0.0)})
+    params = params.replace(rig={"orientation": orientation})
     model = compile_scene(params)
     data = mujoco.MjData(model)
     length = params.tube.length_m
@@ -111,6 +115,7 @@ def arc_check(
                     tip_error_percent_l=100.0 * err / length,
                     theta_deg=math.degrees(float(theta)),
                     tendon_length_change_m=tuple(data.ten_length - straight),
+                    orientation=orientation,
                 )
             )
     return results

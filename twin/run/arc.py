@@ -17,6 +17,7 @@ __all__ = ["run_arc"]
 def run_arc(params: TwinParams, out_dir: Path) -> dict[str, Any]:
     """Pull each tendon to 15, 45, 90 deg; write ``arc.png`` and ``summary.json`` in ``out_dir``."""
     results = arc_check(params)
+    rig = params.rig.replace(orientation=results[0].orientation)
     out_dir.mkdir(parents=True, exist_ok=True)
     plot_arc(results, params, out_dir / "arc.png")
     rows = [
@@ -34,6 +35,8 @@ def run_arc(params: TwinParams, out_dir: Path) -> dict[str, Any]:
         "scenario": "arc",
         "complete": True,
         "n_segments": params.sim.n_segments,
+        "orientation": rig.orientation,  # the analytic arc has no weight: "none"
+        "gravity_m_s2": list(rig.gravity_vector_m_s2),
         "max_tip_error_percent_l": max(r.tip_error_percent_l for r in results),
         "cases": rows,
     }

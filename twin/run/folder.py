@@ -2,7 +2,8 @@
 
 A run folder holds ``log.h5`` (:mod:`twin.records.log`), ``summary.json``, plots and videos. The
 header (:func:`run_header`) puts what replays the run into the log's attributes (the model XML, the
-resolved parameters, the scenario, seed and options) and opens the summary with the same keys.
+resolved parameters, the scenario, seed and options) and opens the summary with the same keys and
+the rig's orientation to gravity (``orientation``, ``gravity_m_s2``: ``rig.orientation``).
 """
 
 from __future__ import annotations
@@ -109,6 +110,9 @@ def run_header(
         "description": description,
         **extra,
         "seed": seed,
+        # the rig's orientation to gravity: every comparison with the thesis (no gravity) says it
+        "orientation": params.rig.orientation,
+        "gravity_m_s2": list(params.rig.gravity_vector_m_s2),
         "complete": False,
         "duration_s": 0.0,
         "versions": versions(),
