@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin.errors import InvalidInput
+from twin.errors import InvalidInput, InvalidParameter
 from twin.params import SmaParams, TwinParams
 from twin.sma.mas import (
+    PLATEAU_STRAIN_RATE_PER_S,
     MasMaterial,
     barriers,
     free_energy,
     grain_offsets,
     loop_plateaus,
+    measured_plateaus,
     simulate_heated_wire,
     simulate_strain,
     simulate_stress,
@@ -25,9 +29,12 @@ from twin.sma.mas import (
 from twin.thermal.sleeve import SleeveThermal, tendon_resistance_ohm
 
 MAT = MasMaterial.from_params(SmaParams())
+RAW = dataclasses.replace(MAT, plateau_strain_rate_per_s=None)  # wells vanish at sigma_M, sigma_A
 C0 = 273.15
-# the thermally activated switch happens ~1 MPa before the well vanishes at these rates
-PLATEAU_TOL_PA = 2.5e6
+# the isothermal loop's plateaus (issue 13: within 0.3 MPa of the thesis' 190 / 225 MPa)
+PLATEAU_TOL_PA = 0.3e6
+# a stress-driven loop has no plateau: the switch at x = 1/2 is read at a stress that ramps
+SWITCH_TOL_PA = 2.5e6
 
 
 def _strain_loop(temp_c: float, eps_max: float = 0.06):
@@ -46,10 +53,11 @@ def test_material_from_params_has_the_thesis_transformation_stresses() -> None:
 @pytest.mark.parametrize("temp_c", [30.0, 85.0, 95.0])
 def test_free_energy_is_c1_at_the_break_strains(temp_c: float) -> None:
     tk = C0 + temp_c
-    e_a = MAT.sigma_a_pa(tk) / MAT.youngs_modulus_austenite_pa
-    e_m = MAT.sigma_m_pa(tk) / MAT.youngs_modulus_martensite_pa + MAT.transformation_strain
+    s_m, s_a = MAT.break_stresses_pa(tk)
+    e_a = s_a / MAT.youngs_modulus_austenite_pa
+    e_m = s_m / MAT.youngs_modulus_martensite_pa + MAT.transformation_strain
     h = 1e-7
-    for e0, sigma in ((e_a, MAT.sigma_a_pa(tk)), (e_m, MAT.sigma_m_pa(tk))):
+    for e0, sigma in ((e_a, s_a), (e_m, s_m)):
         for sign in (1.0, -1.0):  # psi is even: the M- side mirrors the M+ side
             e = sign * e0
             left, mid, right = free_energy(np.array([e - h, e, e + h]), tk, MAT)
@@ -61,12 +69,16 @@ def test_free_energy_is_c1_at_the_break_strains(temp_c: float) -> None:
 
 def test_barriers_vanish_exactly_where_the_wells_disappear() -> None:
     tk = C0 + 85.0
-    sa, sm = float(MAT.sigma_a_pa(tk)), float(MAT.sigma_m_pa(tk))
+    sm, sa = (float(s) for s in MAT.break_stresses_pa(tk))
     d = 1e5
     p_a, a_p, m_a, a_m = barriers(np.array([sa - d, sa + d]), tk, MAT)
-    assert a_p[0] > 0 and a_p[1] == 0.0  # A -> M+ unhindered above sigma_A
+    # zero up to rounding (the two parabolas meet at the clipped strain): 1e-6 J/m^3 is a
+    # factor exp(-1e-8) on the rate, while the barrier 0.1 MPa inside is ~5 J/m^3
+    assert a_p[0] > 1.0 and a_p[1] < 1e-6  # A -> M+ unhindered above s_A
     p_a, a_p, m_a, a_m = barriers(np.array([sm - d, sm + d]), tk, MAT)
-    assert p_a[0] == 0.0 and p_a[1] > 0  # M+ -> A unhindered below sigma_M
+    assert p_a[0] < 1e-6 and p_a[1] > 1.0  # M+ -> A unhindered below s_M
+    # without the activation offsets the wells vanish at the thesis' stresses themselves
+    assert RAW.break_stresses_pa(tk) == (MAT.sigma_m_pa(tk), MAT.sigma_a_pa(tk))
     # symmetry: the M- side at -sigma is the M+ side at +sigma
     s = np.linspace(-400e6, 400e6, 81)
     b_pos, b_neg = barriers(s, tk, MAT), barriers(-s, tk, MAT)
@@ -91,20 +103,71 @@ def test_rates_are_finite_bounded_and_never_overflow(
         assert dg >= 0.0
 
 
-@pytest.mark.parametrize("temp_c", [85.0, 95.0])
-def test_isothermal_strain_loop_has_the_thesis_plateau_stresses(temp_c: float) -> None:
+@pytest.mark.parametrize(("temp_c", "sigma_m"), [(85.0, 190e6), (95.0, 225e6)])
+def test_isothermal_strain_loop_has_the_thesis_plateau_stresses(
+    temp_c: float, sigma_m: float
+) -> None:
     run = _strain_loop(temp_c)
     upper, lower = loop_plateaus(run, 0.02, 0.04)
-    sm = float(MAT.sigma_m_pa(C0 + temp_c))  # 190 MPa at 85 C, 225 MPa at 95 C
-    assert lower == pytest.approx(sm, abs=PLATEAU_TOL_PA)
-    assert upper == pytest.approx(sm + 60e6, abs=PLATEAU_TOL_PA)
-    assert 55e6 < upper - lower <= 60e6
+    assert lower == pytest.approx(sigma_m, abs=PLATEAU_TOL_PA)  # thesis 2.5: 190 / 225 MPa
+    assert upper == pytest.approx(sigma_m + 60e6, abs=PLATEAU_TOL_PA)
+    assert upper - lower == pytest.approx(60e6, abs=PLATEAU_TOL_PA)  # Delta
+    assert measured_plateaus(MAT, C0 + temp_c) == (upper, lower)  # the same loop
     # elastic austenite below the plateau, and all the strain recovered at the end
     early = (run.strain > 0.0) & (run.strain < 0.003) & (run.t_s < 6.0)
     np.testing.assert_allclose(run.stress_pa[early] / run.strain[early], 70e9, rtol=1e-3)
     assert run.x_plus[-1, 0] < 1e-3 and abs(run.stress_pa[-1]) < 1e6
     xa = run.x_austenite
     assert np.all((run.x_plus >= 0) & (run.x_minus >= 0) & (xa >= -1e-9))
+
+
+@pytest.mark.parametrize("temp_c", [85.0, 95.0])
+def test_without_the_activation_offsets_each_branch_switches_a_megapascal_early(
+    temp_c: float,
+) -> None:
+    """The construction whose wells vanish at sigma_M, sigma_A (the model before the
+    calibration): 191.1 / 226.1 MPa reverse, 57.8 MPa wide. The 0.3 MPa test above fails it."""
+    upper, lower = measured_plateaus(RAW, C0 + temp_c)
+    sm = float(MAT.sigma_m_pa(C0 + temp_c))
+    assert lower - sm == pytest.approx(1.08e6, abs=0.05e6)
+    assert sm + 60e6 - upper == pytest.approx(1.1e6, abs=0.05e6)
+    assert abs(lower - sm) > PLATEAU_TOL_PA and abs(upper - lower - 60e6) > PLATEAU_TOL_PA
+
+
+@pytest.mark.parametrize("temp_c", [30.0, 85.0, 95.0])
+def test_activation_offsets_put_the_plateau_rate_at_the_imposed_strain_rate(temp_c: float) -> None:
+    """At sigma_M the wire leaves M+ half-transformed as fast as a 0.01 /s unloading asks
+    (p_+A / 2 = eps_dot / (eps_T + sigma (1/E_M - 1/E_A))), at sigma_A it leaves A as fast."""
+    tk = C0 + temp_c
+    rate = MAT.plateau_strain_rate_per_s
+    assert rate == PLATEAU_STRAIN_RATE_PER_S == 0.01
+    compliance_step = 1 / MAT.youngs_modulus_martensite_pa - 1 / MAT.youngs_modulus_austenite_pa
+    for sigma, which in ((float(MAT.sigma_m_pa(tk)), 0), (float(MAT.sigma_a_pa(tk)), 1)):
+        p = transition_rates(sigma, tk, MAT)[which]
+        want = rate / (MAT.transformation_strain + max(sigma, 0.0) * compliance_step)
+        assert float(p) / 2 == pytest.approx(want, rel=1e-6)
+    s_m, s_a = MAT.break_stresses_pa(tk)
+    assert 0.5e6 < MAT.sigma_m_pa(tk) - s_m < 1.5e6 and 0.5e6 < s_a - MAT.sigma_a_pa(tk) < 1.5e6
+
+
+def test_plateaus_depend_on_the_loading_rate_only_logarithmically() -> None:
+    """A tenth and ten times the calibration rate: each branch moves by ~0.2-0.25 MPa, inwards
+    when slower (more time to be thermally activated across a higher barrier)."""
+    up0, lo0 = measured_plateaus(MAT, C0 + 85.0)
+    up_slow, lo_slow = measured_plateaus(MAT, C0 + 85.0, strain_rate_per_s=0.001)
+    up_fast, lo_fast = measured_plateaus(MAT, C0 + 85.0, strain_rate_per_s=0.1)
+    assert lo_slow > lo0 > lo_fast and up_slow < up0 < up_fast
+    for value, base in ((lo_slow, lo0), (lo_fast, lo0), (up_slow, up0), (up_fast, up0)):
+        assert 0.1e6 < abs(value - base) < 0.3e6
+
+
+def test_a_plateau_rate_the_attempt_rate_cannot_keep_pace_with_is_refused() -> None:
+    for bad in (0.0, -0.01, 2.65, float("nan"), float("inf")):
+        with pytest.raises(
+            InvalidParameter, match="plateau_strain_rate_per_s = .* must be None or"
+        ):
+            dataclasses.replace(MAT, plateau_strain_rate_per_s=bad)
+    assert dataclasses.replace(MAT, plateau_strain_rate_per_s=1.0).plateau_strain_rate_per_s == 1.0
 
 
 def test_plateaus_rise_at_the_thesis_rate_of_3p5_mpa_per_kelvin() -> None:
@@ -120,8 +183,8 @@ def test_isothermal_stress_loop_jumps_by_the_transformation_strain() -> None:
     xp, half = run.x_plus[:, 0], 120
     s_up = np.interp(0.5, xp[: half + 1], run.stress_pa[: half + 1])
     s_dn = np.interp(0.5, xp[half:][::-1], run.stress_pa[half:][::-1])
-    assert s_up == pytest.approx(250e6, abs=PLATEAU_TOL_PA)
-    assert s_dn == pytest.approx(190e6, abs=PLATEAU_TOL_PA)
+    assert s_up == pytest.approx(250e6, abs=SWITCH_TOL_PA)
+    assert s_dn == pytest.approx(190e6, abs=SWITCH_TOL_PA)
     top = run.strain[half]
     assert top == pytest.approx(320e6 / 30e9 + 0.053, rel=1e-4)  # all M+ at the top
 

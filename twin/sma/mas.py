@@ -4,15 +4,22 @@ Implements the thesis' phase kinetics (2.10-2.12), the linear transformation str
 the constitutive law (2.14), with the transition probabilities reconstructed in equations.md 1.2
 from the five-parabola free energy ``psi(eps, T)``: parabolas for M- (centred at ``-eps_T``),
 A (at 0, raised by ``beta(T)``) and M+ (at ``+eps_T``), joined by two concave C1 connectors between
-the break strains ``eps_A = sigma_A / E_A`` and ``eps_M = sigma_M / E_M + eps_T``. Every
-stationary point of the Gibbs energy ``G = psi - sigma eps`` is clipped to its strain interval, so a
-well that has lost its minimum sits on its boundary and its barrier is zero:
+the break strains ``eps_A = s_A / E_A`` and ``eps_M = s_M / E_M + eps_T`` (``s``: the break
+stresses, below). Every stationary point of the Gibbs energy ``G = psi - sigma eps`` is clipped to
+its strain interval, so a well that has lost its minimum sits on its boundary and its barrier is
+zero:
 
     p_ab = (1 / tau) exp(-V (G_saddle(a->b) - G_well(a)) / (k_B T))
 
-By construction the A well disappears at ``sigma = sigma_A(T)`` (forward plateau) and the M+ well at
-``sigma = sigma_M(T)`` (reverse plateau), ``sigma_A - sigma_M = Delta``; with the layer volume
-``V = 5e-23 m^3`` the switching is sharp to about a megapascal.
+The A well disappears at the break stress ``s_A`` and the M+ well at ``s_M``. A loading at a finite
+rate switches a few ``k_B T / V`` of barrier before a well vanishes (~1.1 MPa at the layer volume
+``V = 5e-23 m^3``), so the break stresses lie beyond the thesis' transformation stresses by the
+activation offsets of :mod:`twin.sma.mas_activation`: ``s_M = sigma_M(T) - d_M``,
+``s_A = sigma_A(T) + d_A``, solved so that the isothermal strain loop at
+``MasMaterial.plateau_strain_rate_per_s`` (0.01 /s, :func:`plateau_loop`) shows its reverse and
+forward plateaus at ``sigma_M(T)`` and ``sigma_A(T) = sigma_M(T) + Delta`` (190 / 250 MPa at 85 C,
+225 / 285 MPa at 95 C, within 0.02 MPa). ``plateau_strain_rate_per_s = None`` puts the break
+stresses at ``sigma_M``, ``sigma_A`` themselves (each plateau then ~1.1 MPa early).
 
 Overflow: barriers are >= 0 (a saddle is a maximum along the path, so it is never below the
 well it leaves; rounding can make it -1e-9, hence a clip at 0, i.e. at most the attempt rate
@@ -32,6 +39,7 @@ the stresses average). Equal volume fractions.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,12 +48,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from twin.errors import InvalidInput, PhysicsError
+from twin.errors import InvalidInput, InvalidParameter, PhysicsError
 from twin.params import SmaParams
+from twin.sma.mas_activation import BOLTZMANN_J_K, activation_offsets_pa
 from twin.thermal.sleeve import SleeveThermal, tendon_resistance_ohm
 
 __all__ = [
     "BOLTZMANN_J_K",
+    "PLATEAU_STRAIN_RATE_PER_S",
+    "PLATEAU_WINDOW",
     "MasMaterial",
     "MasRun",
     "free_energy",
@@ -57,10 +68,18 @@ __all__ = [
     "simulate_strain",
     "simulate_stress",
     "loop_plateaus",
+    "plateau_loop",
+    "measured_plateaus",
     "simulate_heated_wire",
 ]
 
-BOLTZMANN_J_K = 1.380649e-23
+PLATEAU_STRAIN_RATE_PER_S = 0.01
+"""The loading at which the plateaus are calibrated [1/s]: the isothermal strain loop
+0 -> 6 % -> 0 in 12 s (:func:`plateau_loop`). The thesis states no rate (its stresses are read off
+quasi-static curves); the plateaus depend on it only logarithmically (docs/decisions.md)."""
+PLATEAU_WINDOW = (0.02, 0.04)
+"""Strains over which :func:`measured_plateaus` takes the median stress of each branch: the middle
+of the 5.3 % transformation, where the calibration puts the plateau."""
 _EXP_FLOOR = -700.0  # exp(-700) ~ 1e-304: rates below 1e-302 /s are zero for every run
 
 FloatArray = NDArray[np.float64]
@@ -74,7 +93,10 @@ class MasMaterial:
     """MAS constants (Table 2.1, section 2.5). SI units; temperatures absolute [K].
 
     ``sigma_M(T) = sigma_m_ref_pa + stress_slope_pa_k (T - reference_temperature_k)`` (2.13) and
-    ``sigma_A(T) = sigma_M(T) + hysteresis_width_pa``.
+    ``sigma_A(T) = sigma_M(T) + hysteresis_width_pa``: the plateaus the wire shows, measured on the
+    isothermal strain loop at ``plateau_strain_rate_per_s`` [1/s]; the energy landscape's wells
+    vanish beyond them (:meth:`break_stresses_pa`). ``plateau_strain_rate_per_s = None``: the
+    wells vanish at ``sigma_M``, ``sigma_A`` themselves (no activation offset).
     """
 
     youngs_modulus_austenite_pa: float = 70e9
@@ -86,6 +108,18 @@ class MasMaterial:
     stress_slope_pa_k: float = 3.5e6
     hysteresis_width_pa: float = 60e6
     layer_volume_m3: float = 5e-23
+    plateau_strain_rate_per_s: float | None = PLATEAU_STRAIN_RATE_PER_S
+
+    def __post_init__(self) -> None:
+        rate = self.plateau_strain_rate_per_s
+        if rate is None:
+            return
+        top = 0.5 * self.transformation_strain / self.relaxation_time_s
+        if isinstance(rate, bool) or not (math.isfinite(rate) and 0.0 < rate < top):
+            raise InvalidParameter(
+                f"MasMaterial.plateau_strain_rate_per_s = {rate!r} /s: must be None or in "
+                f"(0, {top:g}) /s (above, the attempt rate 1/tau cannot keep pace: no barrier)"
+            )
 
     @classmethod
     def from_params(cls, sma: SmaParams) -> MasMaterial:
@@ -116,6 +150,31 @@ class MasMaterial:
         """Forward (A -> M) transformation stress [Pa]: ``sigma_M + Delta`` (2.13)."""
         return self.sigma_m_pa(temperature_k, offset_pa) + self.hysteresis_width_pa
 
+    def break_stresses_pa(
+        self, temperature_k: ArrayLike, offset_pa: ArrayLike = 0.0
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(s_M, s_A)`` [Pa]: where the M+ and the A well of the landscape vanish.
+
+        ``sigma_M - d_M`` and ``sigma_A + d_A``, with the activation offsets solved for the
+        calibration loading (:func:`twin.sma.mas_activation.activation_offsets_pa`).
+        """
+        sm = self.sigma_m_pa(temperature_k, offset_pa)
+        sa = sm + self.hysteresis_width_pa
+        if self.plateau_strain_rate_per_s is None:
+            return sm, sa
+        d_m, d_a = activation_offsets_pa(
+            sm,
+            sa,
+            temperature_k,
+            self.plateau_strain_rate_per_s,
+            youngs_modulus_austenite_pa=self.youngs_modulus_austenite_pa,
+            youngs_modulus_martensite_pa=self.youngs_modulus_martensite_pa,
+            transformation_strain=self.transformation_strain,
+            relaxation_time_s=self.relaxation_time_s,
+            layer_volume_m3=self.layer_volume_m3,
+        )
+        return sm - d_m, sa + d_a
+
     @property
     def lowest_temperature_k(self) -> float:
         """Below this ``sigma_A <= 0`` and the A well of the construction is empty."""
@@ -134,17 +193,34 @@ def _check_temperature(mat: MasMaterial, temperature_k: float, offsets: FloatArr
         )
 
 
+@functools.lru_cache(maxsize=1024)
+def _break_stresses_at(
+    mat: MasMaterial, temperature_k: float, ndim: int, offsets: tuple[float, ...]
+) -> tuple[FloatArray, FloatArray]:
+    """:meth:`MasMaterial.break_stresses_pa` memoised (an isothermal run asks for the same ones at
+    every evaluation; the activation offsets take a few iterations). Read-only arrays."""
+    off = np.asarray(offsets, dtype=float).reshape((-1,) if ndim else ())
+    sm, sa = mat.break_stresses_pa(temperature_k, off)
+    for a in (sm, sa):
+        a.setflags(write=False)
+    return sm, sa
+
+
 def _landscape(
     mat: MasMaterial, temperature_k: ArrayLike, offset_pa: ArrayLike = 0.0
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """(sigma_M, sigma_A, eps_A, eps_M, beta) of the five-parabola free energy."""
+    """(s_M, s_A, eps_A, eps_M, beta) of the five-parabola free energy (break stresses s)."""
     e_a, e_m, e_t = (
         mat.youngs_modulus_austenite_pa,
         mat.youngs_modulus_martensite_pa,
         mat.transformation_strain,
     )
-    sm = mat.sigma_m_pa(temperature_k, offset_pa)
-    sa = sm + mat.hysteresis_width_pa
+    t = np.asarray(temperature_k, dtype=float)
+    off = np.asarray(offset_pa, dtype=float)
+    if t.ndim == 0 and off.ndim <= 1:  # a solver's right-hand side: the same (T, grains) again
+        sm, sa = _break_stresses_at(mat, float(t), off.ndim, tuple(off.ravel().tolist()))
+    else:
+        sm, sa = mat.break_stresses_pa(t, off)
     eps_a = sa / e_a
     eps_m = sm / e_m + e_t
     beta = 0.5 * (e_m * (e_t - eps_a) * (e_t - eps_m) - e_a * eps_a * eps_m)
@@ -463,6 +539,45 @@ def loop_plateaus(run: MasRun, strain_lo: float, strain_hi: float) -> tuple[floa
             f"{strain_hi}]"
         )
     return float(np.median(run.stress_pa[up])), float(np.median(run.stress_pa[down]))
+
+
+def plateau_loop(
+    mat: MasMaterial,
+    temperature_k: float,
+    *,
+    strain_rate_per_s: float | None = None,
+    max_strain: float = 0.06,
+    samples: int = 241,
+) -> MasRun:
+    """The isothermal strain loop 0 -> ``max_strain`` -> 0 of austenite at a constant rate.
+
+    The rate is the material's calibration rate (``plateau_strain_rate_per_s``, else
+    :data:`PLATEAU_STRAIN_RATE_PER_S`) unless ``strain_rate_per_s`` is given; the default loop
+    takes 12 s. The twin measures on it the plateaus it compares with the thesis' sigma_M(T)
+    and sigma_A(T) (section 2.5).
+    """
+    rate = strain_rate_per_s
+    if rate is None:
+        rate = mat.plateau_strain_rate_per_s
+    if rate is None:
+        rate = PLATEAU_STRAIN_RATE_PER_S
+    if not (math.isfinite(rate) and rate > 0 and math.isfinite(max_strain) and max_strain > 0):
+        raise InvalidInput(
+            f"plateau_loop: strain rate {rate!r} /s and max strain {max_strain!r} must be > 0"
+        )
+    half = max_strain / rate
+    t = np.linspace(0.0, 2.0 * half, samples)
+    eps = (t, np.interp(t, [0.0, half, 2.0 * half], [0.0, max_strain, 0.0]))
+    return simulate_strain(t, eps, temperature_k, mat)
+
+
+def measured_plateaus(
+    mat: MasMaterial, temperature_k: float, *, strain_rate_per_s: float | None = None
+) -> tuple[float, float]:
+    """(forward, reverse) plateau stresses [Pa] of :func:`plateau_loop`, read over
+    :data:`PLATEAU_WINDOW`: ``(sigma_A(T), sigma_M(T))`` at the calibration rate."""
+    run = plateau_loop(mat, temperature_k, strain_rate_per_s=strain_rate_per_s)
+    return loop_plateaus(run, *PLATEAU_WINDOW)
 
 
 def simulate_heated_wire(

@@ -14,12 +14,13 @@ import numpy as np
 
 from twin.params import TwinParams
 from twin.sma.mas import (
+    PLATEAU_WINDOW,
     MasMaterial,
     MasRun,
     grain_offsets,
     loop_plateaus,
+    plateau_loop,
     simulate_heated_wire,
-    simulate_strain,
     simulate_stress,
 )
 from twin.thermal import SleeveThermal, TwoLagThermal, rise_time_63_s, tendon_resistance_ohm
@@ -82,12 +83,11 @@ def _mas(params: TwinParams, quick: bool) -> dict[str, float]:
     out: dict[str, float] = {}
     mat = MasMaterial.from_params(params.sma)
     t = np.linspace(0.0, 12.0, 241)
-    eps = (t, np.interp(t, [0.0, 6.0, 12.0], [0.0, 0.06, 0.0]))
     for temp_c in (85.0, 95.0):
         t0 = time.perf_counter()
-        run = simulate_strain(t, eps, C0 + temp_c, mat)
+        run = plateau_loop(mat, C0 + temp_c)  # 0 -> 6 % -> 0 in 12 s, the calibration loading
         out[f"mas_loop_{temp_c:.0f}c_s"] = time.perf_counter() - t0
-        up, down = loop_plateaus(run, 0.02, 0.04)
+        up, down = loop_plateaus(run, *PLATEAU_WINDOW)
         out[f"mas_plateau_forward_{temp_c:.0f}c_mpa"] = up / 1e6
         out[f"mas_plateau_reverse_{temp_c:.0f}c_mpa"] = down / 1e6
     t0 = time.perf_counter()
