@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "twin.app.commands.hil",
     "twin.app.commands.bench",
     "twin.app.commands.sweep",
+    "twin.app.commands.reproduce",
 )
 
 
