@@ -79,10 +79,6 @@ THESIS_PID = "pid-thesis"
 IK_TARGETS = 200
 IK_SEED = 7
 """Random reachable IK targets (theta 1-89 deg, any phi) and their seed, as tests/test_ik.py."""
-MAS_STRAIN_PEAK = 0.06
-MAS_PLATEAU_WINDOW = (0.02, 0.04)
-"""The isothermal strain loop 0 -> 6 % -> 0 over 12 s and the strain window of its plateaus
-(tests/test_mas.py)."""
 PCB_STEP_K = 0.5
 """Temperature step of the quasi-static pair (twin.sma.material.antagonistic_check's default)."""
 
@@ -312,19 +308,18 @@ def _thermal(ctx: Context) -> Measured:
 
 
 def _mas(ctx: Context) -> Measured:
-    """Thesis 2.4-2.5: isothermal strain loops of the MAS single crystal (0 -> 6 % -> 0 in 12 s)
-    at 85 and 95 C; the plateaus are the median stresses of the loading and the unloading branch
-    between 2 and 4 % strain (:func:`twin.sma.mas.loop_plateaus`)."""
-    from twin.sma.mas import MasMaterial, loop_plateaus, simulate_strain
+    """Thesis 2.4-2.5: the isothermal strain loops of the MAS single crystal at 85 and 95 C
+    (:func:`twin.sma.mas.plateau_loop`: 0 -> 6 % -> 0 at the calibration rate); the plateaus are
+    the median stresses of the loading and the unloading branch over
+    :data:`twin.sma.mas.PLATEAU_WINDOW` (:func:`twin.sma.mas.loop_plateaus`)."""
+    from twin.sma.mas import PLATEAU_WINDOW, MasMaterial, loop_plateaus, plateau_loop
 
     mat = MasMaterial.from_params(ctx.params.sma)
     m = Measured(setup=f"MAS single crystal, layer volume {ctx.params.sma.layer_volume_m3:g} m^3")
     lines, lower = [], {}
     for temp_c in (85.0, 95.0):
-        t = np.linspace(0.0, 12.0, 241)
-        strain = (t, np.interp(t, [0.0, 6.0, 12.0], [0.0, MAS_STRAIN_PEAK, 0.0]))
-        run = simulate_strain(t, strain, KELVIN_OFFSET + temp_c, mat)
-        upper_pa, lower_pa = loop_plateaus(run, *MAS_PLATEAU_WINDOW)
+        run = plateau_loop(mat, KELVIN_OFFSET + temp_c)
+        upper_pa, lower_pa = loop_plateaus(run, *PLATEAU_WINDOW)
         key = f"{temp_c:.0f}c"
         m.values[f"mas.sigma_m_{key}_mpa"] = lower_pa / 1e6
         m.values[f"mas.sigma_a_{key}_mpa"] = upper_pa / 1e6
@@ -341,9 +336,8 @@ def _mas(ctx: Context) -> Measured:
             hlines=[(190.0, ""), (250.0, ""), (225.0, ""), (285.0, "")],
         )
     ]
-    m.plots = [
-        _save(ctx, panels_figure("MAS single crystal (thesis 2.10-2.14)", panels), "mas.png")
-    ]
+    fig = panels_figure("MAS single crystal (thesis 2.10-2.14)", panels)
+    m.plots = [_save(ctx, fig, "mas.png")]
     return m
 
 

@@ -294,6 +294,21 @@ def _html(report: Report) -> str:
         "band) unless marked: thesis-facts (no test), issue-13 (a goal, no test yet), bench (a "
         "goal of catheter-twin bench). Every twin value is measured by this run.</p>",
     ]
+    parts.append(
+        "<table><tr><th>experiment</th><th>rows</th><th>pass</th><th>fail</th><th>error</th>"
+        "<th>wall time</th></tr>"
+    )
+    for s in report.sections:
+        verdicts = [r.verdict for r in report.rows if r.figure.experiment == s.name]
+        cells = [f"<a href='#{_h(s.name)}'>{_h(s.title)}</a>", str(len(verdicts))]
+        for v in ("pass", "fail", "error"):
+            n = verdicts.count(v)
+            cells.append(f"<td class='{v if n and v != 'pass' else ''}'>{n}</td>")
+        cells.append(f"{s.wall_s:.1f} s")
+        parts.append(
+            "<tr>" + "".join(c if c.startswith("<td") else f"<td>{c}</td>" for c in cells) + "</tr>"
+        )
+    parts.append("</table>")
     for s in report.sections:
         rows = [r for r in report.rows if r.figure.experiment == s.name]
         parts.append(f"<h2 id='{_h(s.name)}'>{_h(s.title)}</h2><p>{_h(s.description)}</p>")

@@ -74,8 +74,8 @@ def panels_figure(title: str, panels: Sequence[Panel], *, columns: int = 1) -> F
                 ax.axhline(edge, color="tab:green", ls="--", lw=1.0, label=label or None)
         for y, label in panel.hlines:
             ax.axhline(y, color="0.3", ls=":", lw=1.0, label=label or None)
-        for x, label in panel.vlines:
-            ax.axvline(x, color="0.5", ls=":", lw=1.0, label=label or None)
+        for k, (x, label) in enumerate(panel.vlines):
+            ax.axvline(x, color=f"C{k}", ls=":", lw=1.2, label=label or None)
         ax.set_ylabel(panel.ylabel)
         if panel.xlabel:
             ax.set_xlabel(panel.xlabel)

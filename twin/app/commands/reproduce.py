@@ -83,8 +83,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="closed-loop runs with the truth sensor instead of the cameras (about 2 minutes "
-        "on 2 cores instead of about 6)",
+        help="closed-loop runs with the truth sensor instead of the cameras (about 1.5 minutes "
+        "on 2 cores instead of about 4)",
     )
     p.add_argument(
         "--only",
