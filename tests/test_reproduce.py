@@ -2,8 +2,8 @@
 and the command's exit codes.
 
 The fast cases run the report on stand-in experiments (their values made up from the table's own
-bands) and the cheap real experiments (arc, thermal, MAS, PCB, pulse-fast: a few seconds); the
-whole quick mode (about 1.5 minutes on 2 cores) is ``slow``.
+bands) and the cheap real experiments (arc, thermal, MAS, pulse-fast: a few seconds); the whole
+quick mode (about 1.5 minutes on 2 cores) is ``slow``.
 """
 
 from __future__ import annotations
@@ -216,10 +216,11 @@ def test_a_failing_verdict_still_exits_0(tmp_path: Path, monkeypatch, capsys) ->
 
 
 def test_cheap_experiments_measure_every_row_of_theirs(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
-    """The real arc, thermal, MAS, PCB and pulse-fast on the current model (values only: the
-    default material may be re-calibrated, so no verdict is asserted here)."""
+    """The real arc, thermal, MAS and pulse-fast on the current model (values only: the default
+    material may be re-calibrated, so no verdict is asserted here; the PCB pair of the default
+    material runs in the slow quick-mode test)."""
     out = tmp_path / "r"
-    names = ["arc", "thermal", "mas", "pcb", "pulse-fast"]
+    names = ["arc", "thermal", "mas", "pulse-fast"]
     args = ["reproduce", "--quick", "--only", *names, "--orientation", "none"]
     assert main([*args, "--out", str(out), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -229,14 +230,26 @@ def test_cheap_experiments_measure_every_row_of_theirs(tmp_path: Path, capsys) -
         assert r["verdict"] in ("pass", "fail") and math.isfinite(r["twin_value"]), r
         assert r["gravity"].startswith("none"), r  # --orientation none; the rest has no gravity
         assert (out / r["plot"]).stat().st_size > 5000
-    assert data["mode"] == "quick (only arc, thermal, mas, pcb, pulse-fast)"
+    assert data["mode"] == "quick (only arc, thermal, mas, pulse-fast)"
     assert (out / "runs" / "pulse-fast" / "0.30A" / "log.h5").is_file()
     assert data["header"]["rig orientation (the MuJoCo runs)"].startswith("none")
 
 
+@pytest.mark.parametrize(("ambient_c", "peak_c"), [(24.0, 95.0), (23.85, 101.85)])
+def test_the_pair_curve_is_the_material_checks_experiment(ambient_c, peak_c) -> None:  # type: ignore[no-untyped-def]
+    from twin.sma.hrnn import ThreePhaseNeurons
+    from twin.sma.material import antagonistic_check
+
+    nz = ThreePhaseNeurons.equivalent()  # one neuron: cheap, transforms like Table 2.1
+    temps, theta, check = rp.pair_heating_curve(nz, ambient_c, peak_c)
+    assert check == antagonistic_check(nz, ambient_c=ambient_c, peak_c=peak_c)
+    assert temps[0] == pytest.approx(ambient_c) and max(temps) == pytest.approx(peak_c)
+    assert check["theta_at_peak_deg"] > 30.0 and len(theta) == len(temps)
+
+
 def test_twin_values_are_formatted_with_their_unit() -> None:
     assert format_value(None, "deg") == "n/a" and format_value(math.nan) == "n/a"
-    assert format_value(190.034, "MPa") == "190.03 MPa" and format_value(0.0748, "%") == "0.0748 %"
+    assert format_value(189.997, "MPa") == "190.00 MPa" and format_value(0.0748, "%") == "0.0748 %"
     assert format_value(8.0, "points") == "8 points" and format_value(0.87941, "1") == "0.8794"
 
 

@@ -66,6 +66,7 @@ __all__ = [
     "FULL_NOTE",
     "STEP_CONTROLLERS",
     "PULSE_SLOW_CURRENTS_A",
+    "pair_heating_curve",
 ]
 
 PULSE_SLOW_CURRENTS_A = (0.20, 0.24, 0.28, 0.32)
@@ -146,7 +147,8 @@ class Measured:
         gravity: The orientation to gravity of its values (per id in ``gravities``).
         setup: How its values were measured (per id in ``setups``).
         details: Per id: why a value is missing, or the numbers behind a difference.
-        plots: Its figures (file names in the report folder).
+        plots: Its figures (file names in the report folder); a row's plot is the first one
+            unless ``row_plots`` names another.
         runs: Its run folders (relative to the report folder).
         notes: Lines for the report's section.
     """
@@ -158,6 +160,7 @@ class Measured:
     setups: dict[str, str] = field(default_factory=dict)
     details: dict[str, str] = field(default_factory=dict)
     plots: list[str] = field(default_factory=list)
+    row_plots: dict[str, str] = field(default_factory=dict)
     runs: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
@@ -341,37 +344,57 @@ def _mas(ctx: Context) -> Measured:
     return m
 
 
-def _pcb(ctx: Context) -> Measured:
-    """Thesis 2.8 and 3.8.2: the quasi-static antagonistic pair of the default material
-    (:func:`twin.sma.material.antagonistic_check`, series scheme 3.62-3.71): xz+ heated from 24 C
-    to 95 C and back (the material test), and to the 100 % duty steady state (ambient + 78 K)."""
-    from twin.sma.material import DEFAULT_MATERIAL, antagonistic_check, load_material
+def pair_heating_curve(
+    neurons: Any, ambient_c: float, peak_c: float, step_k: float = PCB_STEP_K
+) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """The quasi-static pair of :func:`twin.sma.material.antagonistic_check` with its curve:
+    xz+ heated from ``ambient_c`` to ``peak_c`` in ``step_k`` steps and cooled back, xz- at
+    ambient (:func:`twin.sma.pcb.simulate_pair`, series scheme 3.62-3.71).
+
+    Returns:
+        (xz+ temperature [C], theta [deg]) per sample, and antagonistic_check's dict (the bend at
+        the peak, the residual, the largest bend [deg]) from the same curve.
+    """
     from twin.sma.pcb import simulate_pair
+
+    n = max(2, math.ceil((peak_c - ambient_c) / step_k) + 1)
+    up = np.linspace(ambient_c, peak_c, n)
+    t_plus = np.concatenate([up, up[::-1][1:]]) + KELVIN_OFFSET
+    t_minus = np.full_like(t_plus, ambient_c + KELVIN_OFFSET)
+    theta = np.degrees(simulate_pair(neurons, neurons, t_plus, t_minus).theta_rad)
+    check = {
+        "theta_at_peak_deg": float(theta[n - 1]),
+        "residual_deg": float(theta[-1]),
+        "max_deg": float(np.max(theta)),
+    }
+    return t_plus - KELVIN_OFFSET, theta, check
+
+
+def _pcb(ctx: Context) -> Measured:
+    """Thesis 2.8 and 3.8.2: the quasi-static antagonistic pair of the default material (the
+    experiment of :func:`twin.sma.material.antagonistic_check`, through
+    :func:`pair_heating_curve` to keep its curve for the plot): xz+ heated from 24 C to 95 C and
+    back (the material test), and to the 100 % duty steady state (ambient + 78 K)."""
+    from twin.sma.material import DEFAULT_MATERIAL, load_material
 
     neurons = load_material()
     th = ctx.params.thermal
     ambient_c = th.ambient_temperature_k - KELVIN_OFFSET
     full_c = ambient_c + th.full_duty_rise_k
     m = Measured(setup=f"material {DEFAULT_MATERIAL}, xz- at ambient")
-    check = antagonistic_check(neurons)  # 24 -> 95 -> 24 C, as the material test
+    temps, theta, check = pair_heating_curve(neurons, 24.0, 95.0)  # as the material test
     m.values["pcb.theta_at_95c_deg"] = check["theta_at_peak_deg"]
     m.values["pcb.residual_deg"] = check["residual_deg"]
     m.setups["pcb.theta_at_95c_deg"] = m.setups["pcb.residual_deg"] = (
         f"material {DEFAULT_MATERIAL}, xz+ 24 -> 95 -> 24 C, xz- at 24 C"
     )
-    full = antagonistic_check(neurons, ambient_c=ambient_c, peak_c=full_c)
+    lines = [Line(temps, theta, "xz+ to 95.0 C and back")]
+    temps, theta, full = pair_heating_curve(neurons, ambient_c, full_c)
     m.values["pcb.theta_full_duty_deg"] = full["theta_at_peak_deg"]
     m.setups["pcb.theta_full_duty_deg"] = (
         f"material {DEFAULT_MATERIAL}, xz+ {ambient_c:.1f} -> {full_c:.1f} C, xz- at ambient"
     )
-    lines = []
-    for lo, hi in ((24.0, 95.0), (ambient_c, full_c)):
-        n = max(2, math.ceil((hi - lo) / PCB_STEP_K) + 1)
-        up = np.linspace(lo, hi, n)
-        t_plus = np.concatenate([up, up[::-1][1:]]) + KELVIN_OFFSET
-        t_minus = np.full_like(t_plus, lo + KELVIN_OFFSET)
-        theta = np.degrees(simulate_pair(neurons, neurons, t_plus, t_minus).theta_rad)
-        lines.append(Line(t_plus - KELVIN_OFFSET, theta, f"xz+ to {hi:.1f} C and back"))
+    lines.append(Line(temps, theta, f"xz+ to {full_c:.1f} C (100 % duty) and back"))
     panels = [
         Panel(
             "bend theta_xz [deg]",
@@ -669,6 +692,8 @@ def _ik(ctx: Context) -> Measured:
     path_plot = _copy_plot(ctx, out / "tip_path.png", "ablation_path.png")
     if path_plot:
         m.plots.append(path_plot)
+        m.row_plots["ik.ablation_points_missed"] = path_plot
+        m.row_plots["ik.ablation_max_error_mm"] = path_plot
     return m
 
 
@@ -857,7 +882,7 @@ def _rows(
                 gravity=m.gravities.get(f.id, m.gravity),
                 setup=m.setups.get(f.id, m.setup),
                 detail=detail,
-                plot=m.plots[0] if m.plots else None,
+                plot=m.row_plots.get(f.id, m.plots[0] if m.plots else None),
             )
         )
     return rows

@@ -102,8 +102,8 @@ def format_value(value: float | None, unit: str = "") -> str:
         return "n/a"
     if float(value).is_integer() and abs(value) < 1e6:
         text = f"{value:.0f}"
-    else:  # 5 digits from 100 up: 190.03 MPa, 346.92 K
-        text = f"{value:.5g}" if abs(value) >= 100.0 else f"{value:.4g}"
+    else:  # two decimals from 100 up: 190.00 MPa, 346.92 K
+        text = f"{value:.2f}" if abs(value) >= 100.0 else f"{value:.4g}"
     return f"{text} {unit}" if unit and unit != "1" else text
 
 
