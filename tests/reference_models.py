@@ -51,6 +51,7 @@ class ReferenceThreePhaseHRNN:
         self.e_a = float(a["e_austenite_pa"])
         self.e_m = float(a["e_martensite_pa"])
         self.eps_t = float(a["transformation_strain"])
+        self.rule = str(a["update_rule"])
         self.f_m = np.array(f_m, dtype=float)
         self.f_a = np.array(f_a, dtype=float)
 
@@ -63,14 +64,18 @@ class ReferenceThreePhaseHRNN:
         self.f_a = state.f_a.copy()
 
     def update(self, stress_pa: np.ndarray, temperature_k: np.ndarray) -> None:
-        """(3.12), (3.13) with thresholds (3.17), (3.18) at f_A(k-1), simplified by (3.20)-(3.22)."""
+        """(3.12) or the rate-independent clamp, (3.13) with thresholds (3.17), (3.18) at f_A(k-1),
+        simplified by (3.20)-(3.22)."""
         s = np.asarray(stress_pa, dtype=float).reshape(-1, 1)
         t = np.asarray(temperature_k, dtype=float).reshape(-1, 1)
         sigma_f = self.s0 + self.af * (t - self.tf) * self.f_a  # (3.17)
         sigma_r = sigma_f - self.width  # (3.18)
-        f_m = (1.0 - self.f_m) * expit(self.chi_m * (s - sigma_f)) + self.f_m * expit(
-            self.chi_m * (s - sigma_r)
-        )  # (3.12)
+        s_f = expit(self.chi_m * (s - sigma_f))
+        s_r = expit(self.chi_m * (s - sigma_r))
+        if self.rule == "rate_independent":  # the fraction moves only into a sigmoid's flank
+            f_m = np.where(self.f_m < s_f, s_f, np.where(self.f_m > s_r, s_r, self.f_m))
+        else:
+            f_m = (1.0 - self.f_m) * s_f + self.f_m * s_r  # (3.12)
         self.f_m = np.clip(f_m, 0.0, 1.0)
         self.f_a = expit(self.chi_a * (t - self.tf)) * np.ones_like(self.f_m)  # (3.13)
 
@@ -191,7 +196,7 @@ class ReferenceLoop:
             return sigma0
         lo = np.where(bad, 0.0, sigma0)
         hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
-        for _ in range(24):
+        for _ in range(40):
             mid = 0.5 * (lo + hi)
             hrnn.set_state(before)
             hrnn.update(mid, temperature_k)
@@ -231,13 +236,14 @@ class ReferenceLoop:
         mujoco.mj_kinematics(tw.model, tw.data)
 
 
-def independent_loop(params, seed: int = 0) -> ReferenceLoop:  # type: ignore[no-untyped-def]
+def independent_loop(params, seed: int = 0, neurons=None) -> ReferenceLoop:  # type: ignore[no-untyped-def]
     """A Twin driven by :class:`ReferenceLoop` on the two reference kernels above.
 
     The initial state (installed pre-strain, settled straight pose, scatter of ``seed``) is the
     Twin's own after construction; from there on every HRNN and thermal update is the reference's.
+    ``neurons``: the material (default: the packaged one).
     """
-    tw = Twin(params, seed=seed)
+    tw = Twin(params, neurons, seed=seed)
     tw.hrnn = ReferenceThreePhaseHRNN(tw.hrnn.neurons, tw.hrnn.f_m, tw.hrnn.f_a)
     tw.thermal = ReferenceTwoLagThermal(params.thermal, tw.thermal.modes)
     loop = ReferenceLoop(tw)

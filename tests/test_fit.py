@@ -12,10 +12,12 @@ import pytest
 from twin.errors import InvalidInput, InvalidParameter
 from twin.sma.data import IsobaricCurve, read_isobaric
 from twin.sma.fit import (
+    DEFAULT_TWINNED_MPA,
     HELD_OUT_SLOPE_MPA_K,
     LOOP_MARGIN,
     NeuronRanges,
     curve_errors,
+    default_margin_pa,
     finite_difference_jacobian,
     fit_three_phase,
     input_schedule,
@@ -127,16 +129,25 @@ def test_sensitivity_forward_matches_the_twin_hrnn():
     np.testing.assert_allclose(eps, neuron_strains(nz, sched), atol=1e-14)
 
 
+@pytest.mark.parametrize("rule", ["thesis", "rate_independent"])
+def test_sensitivity_forward_matches_the_twin_hrnn_for_each_update_rule(rule):
+    c, sched, p = _small_setup()
+    eps, _ = neuron_strains_with_sensitivity(p, sched, **MAT, update_rule=rule)
+    nz = ThreePhaseNeurons(p[0], p[1], p[2], p[3], np.ones(p.shape[1]), **MAT, update_rule=rule)
+    np.testing.assert_allclose(eps, neuron_strains(nz, sched), atol=1e-14)
+
+
+@pytest.mark.parametrize("rule", ["thesis", "rate_independent"])
 @pytest.mark.parametrize("j", range(4))
-def test_analytic_neuron_jacobian_matches_finite_differences(j):
+def test_analytic_neuron_jacobian_matches_finite_differences(j, rule):
     _, sched, p = _small_setup()
     scale = np.array([1.0, 1e6, 1e6, 1e6])[j]
-    _, deps = neuron_strains_with_sensitivity(p, sched, **MAT)
+    _, deps = neuron_strains_with_sensitivity(p, sched, **MAT, update_rule=rule)
 
     def f(x):
         q = p.copy()
         q[j] = x * scale
-        return neuron_strains_with_sensitivity(q, sched, **MAT)[0].ravel()
+        return neuron_strains_with_sensitivity(q, sched, **MAT, update_rule=rule)[0].ravel()
 
     j_fd = finite_difference_jacobian(f, p[j] / scale, rel_step=1e-6)
     n = p.shape[1]
@@ -179,6 +190,7 @@ def test_fit_reproduces_a_teacher_network():
         width_pa=np.array([150e6, 170e6, 200e6]),
         weight=np.sqrt([0.3, 0.3, 0.2]),
         fixed_austenite_weight=np.sqrt(0.2),
+        update_rule="rate_independent",
     )
     strain = predict_strain(teacher, c, 0.5)
     target = IsobaricCurve("", c.temperature_k, strain, c.stress_pa)
@@ -209,15 +221,26 @@ def test_refinement_lowers_the_training_cost():
     assert fit.lm is not None and fit.lm.epochs >= 1
     assert fit.lm.cost_history[-1] < fit.lm.cost_history[0]
     p = fit.neurons
-    assert np.all(p.sigma_twinned_pa >= 25e6 - 1e-3)  # loop margins kept by the bounds
-    assert np.all(p.width_pa - p.sigma_twinned_pa >= 25e6 - 1e-3)
+    m = default_margin_pa("rate_independent", 1e-6)  # 10 MPa
+    assert np.all(p.sigma_twinned_pa >= m - 1e-3)  # loop margins kept by the bounds
+    assert np.all(p.width_pa - p.sigma_twinned_pa >= m - 1e-3)
 
 
 def test_refinement_keeps_the_austenite_weight_non_negative():
     # unconstrained, LM drove sum w^2 to 1.07 here and the weights scaled back afterwards fitted
-    # 1.5-1.8e-3 instead of 4.3-4.9e-4 (measured)
+    # 1.5-1.8e-3 instead of 4.3-4.9e-4 (measured with these settings, the defaults until
+    # 2026-12-16: the thesis update and the wide slope box)
     c = [_thin(x, 3) for x in _curves()[:2]]
-    fit = fit_three_phase(c, n_neurons=100, rounds=6, max_step_k=0.5, refine=True, seed=0)
+    fit = fit_three_phase(
+        c,
+        n_neurons=100,
+        rounds=6,
+        max_step_k=0.5,
+        refine=True,
+        seed=0,
+        update_rule="thesis",
+        ranges=NeuronRanges(margin_pa=LOOP_MARGIN / 1e-6),
+    )
     assert fit.lm is not None
     n = fit.lm.x.size // 5
     assert float(np.sum(fit.lm.x[:n] ** 2)) <= 1.0 + 1e-3
@@ -294,13 +317,18 @@ def _holdout_rows(ranges: NeuronRanges | None) -> dict[str, dict[str, Any]]:
 
 @pytest.fixture(scope="module")
 def holdouts():
+    """The default fit settings (rate-independent update, a_f 8-20 MPa/K, chi_m 1e-6 /Pa)."""
     return _holdout_rows(None)
 
 
 @pytest.fixture(scope="module")
-def holdouts_bounded_slope():
+def holdouts_wide_box():
+    """The same with the wide slope box a_f 3-20 MPa/K (the default before 2026-12-16)."""
     return _holdout_rows(
-        NeuronRanges(slope_mpa_k=HELD_OUT_SLOPE_MPA_K, margin_pa=LOOP_MARGIN / 1e-6)
+        NeuronRanges(
+            twinned_mpa=DEFAULT_TWINNED_MPA,
+            margin_pa=default_margin_pa("rate_independent", 1e-6),
+        )
     )
 
 
@@ -308,33 +336,29 @@ def holdouts_bounded_slope():
 def test_held_out_real_curve_beats_stress_interpolation(holdouts, label):
     row = holdouts[label]
     assert row["mode"] == ("interpolation" if label == "100MPa" else "extrapolation")
-    assert row["held"] < row["baseline"]
-    assert max(row["fitted"]) < 7e-4
+    assert row["held"] < row["baseline"] / 3
+    assert max(row["fitted"]) < 8.5e-4
 
 
-# measured (seeds 0-2, these settings): 50 MPa 1.62-1.67e-3, 100 MPa 7.0-7.1e-4,
-# 200 MPa 1.14-1.20e-3; fitted curves <= 8.0e-4. Default box: 1.50-1.58e-3, 8.7-9.2e-4, 2.3-3.0e-3.
-HELD_OUT_BARS = {"50MPa": 1.9e-3, "100MPa": 8.5e-4, "200MPa": 1.4e-3}
+# measured (seeds 0-2, these settings): 50 MPa 1.65-1.79e-3, 100 MPa 6.9-7.05e-4,
+# 200 MPa 1.17-1.19e-3; fitted curves <= 8.1e-4. Wide box: 1.51-1.86e-3, 8.4-10.2e-4, 2.7-2.8e-3.
+HELD_OUT_BARS = {"50MPa": 1.95e-3, "100MPa": 7.6e-4, "200MPa": 1.3e-3}
 
 
 @pytest.mark.parametrize("label", ["50MPa", "100MPa", "200MPa"])
-def test_bounded_slopes_generalise_within_measured_bars(holdouts_bounded_slope, label):
-    row = holdouts_bounded_slope[label]
-    assert row["held"] < HELD_OUT_BARS[label]
-    assert row["held"] < row["baseline"] / 3
-    assert max(row["fitted"]) < 9e-4
+def test_default_fit_generalises_within_measured_bars(holdouts, label):
+    assert holdouts[label]["held"] < HELD_OUT_BARS[label]
 
 
-def test_bounded_slopes_beat_the_default_box_where_stress_shifts_matter(
-    holdouts, holdouts_bounded_slope
-):
-    # the 200 MPa extrapolation halves (measured 2.0-2.6x) and 100 MPa interpolation improves
-    assert holdouts_bounded_slope["200MPa"]["held"] < holdouts["200MPa"]["held"] / 1.6
-    assert holdouts_bounded_slope["100MPa"]["held"] < 0.9 * holdouts["100MPa"]["held"]
+def test_bounded_slopes_beat_the_wide_box_where_stress_shifts_matter(holdouts, holdouts_wide_box):
+    # the 200 MPa extrapolation more than halves (measured 2.3-2.4x), 100 MPa interpolation
+    # improves by 16-31 %
+    assert holdouts["200MPa"]["held"] < holdouts_wide_box["200MPa"]["held"] / 1.6
+    assert holdouts["100MPa"]["held"] < 0.9 * holdouts_wide_box["100MPa"]["held"]
 
 
 @pytest.mark.slow
-def test_full_default_fit_reproduces_every_curve_within_6e_4():
+def test_full_default_fit_reproduces_every_curve_within_6e_4_when_refined():
     curves = _curves()
     fit = fit_three_phase(curves, n_neurons=300, seed=0, refine=True)
     for c in curves:

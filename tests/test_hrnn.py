@@ -16,6 +16,7 @@ from twin.errors import DataFileError, InvalidInput, InvalidParameter
 from twin.params import TwinParams
 from twin.sma.hrnn import (
     HRNN_SCHEMA_VERSION,
+    UPDATE_RULES,
     ThreePhaseHRNN,
     ThreePhaseNeurons,
     TwoPhaseHRNN,
@@ -401,6 +402,87 @@ def test_two_phase_output_is_weighted_sum_of_switched_neurons():
 def test_two_phase_rejects_beta_above_alpha():
     with pytest.raises(InvalidParameter, match="beta"):
         TwoPhaseHRNN([0.3], [0.4], [1.0])
+
+
+# ------------------------------------------------------------------------------------------
+# the rate-independent update
+# ------------------------------------------------------------------------------------------
+
+
+def _soft(rule: str, chi_m: float = 1e-7) -> ThreePhaseHRNN:
+    return ThreePhaseHRNN(random_neurons(5, n=40).replace(chi_m_per_pa=chi_m, update_rule=rule))
+
+
+@pytest.mark.parametrize("stress_mpa, temp_c", [(0.0, 24.0), (60.0, 24.0), (150.0, 70.0)])
+def test_rate_independent_state_holds_at_a_held_input_where_the_thesis_rule_drifts(
+    stress_mpa, temp_c
+):
+    """10 simulated minutes of updates at the loop's 200 Hz at one input change nothing (soft
+    chi_m = 1e-7 /Pa, where (3.12) drifts towards its fixed point S_f / (1 - S_r + S_f)). The
+    state is taken after two updates: the first still uses f_A(k-1) of the reset."""
+    drift = {}
+    for rule in UPDATE_RULES:
+        net = _soft(rule)
+        net.reset(C0 + 24.0, state="detwinned", detwinned_fraction=0.8)
+        net.update(stress_mpa * 1e6, C0 + temp_c)
+        net.update(stress_mpa * 1e6, C0 + temp_c)
+        first = net.f_m.copy()
+        for _ in range(120_000):  # 600 s at 200 Hz
+            net.update(stress_mpa * 1e6, C0 + temp_c)
+        drift[rule] = float(np.max(np.abs(net.f_m - first)))
+    assert drift["rate_independent"] == 0.0
+    assert drift["thesis"] > 1e-3
+
+
+def test_rate_independent_result_does_not_depend_on_the_update_rate():
+    """A heating-cooling cycle under a changing stress, sampled at 0.02 K and at 0.5 K per
+    update: the same strain at the common samples (up to the one-update lag of f_A in the
+    thresholds), while the thesis rule moves with the rate."""
+    spread = {}
+    for rule in UPDATE_RULES:
+        outs = []
+        for step_k in (0.02, 0.5):
+            net = ThreePhaseHRNN(
+                random_neurons(2, n=60).replace(chi_m_per_pa=2e-7, update_rule=rule)
+            )
+            net.reset(C0 + 24.0, state="detwinned")
+            knots = [24.0, 110.0, 24.0, 90.0, 24.0]
+            segments = list(zip(knots[:-1], knots[1:], strict=True))
+            out = []
+            for a, b in segments:
+                n = int(round(abs(b - a) / step_k))
+                for k in range(1, n + 1):
+                    t = a + (b - a) * k / n
+                    net.update(150e6 + 50e6 * np.sin(t / 10.0), C0 + t)
+                out.append(float(net.strain(150e6 + 50e6 * np.sin(b / 10.0))))
+            outs.append(out)
+        spread[rule] = float(np.max(np.abs(np.subtract(*outs))))
+    assert spread["rate_independent"] < 2e-4
+    assert spread["thesis"] > 5 * spread["rate_independent"]
+
+
+def test_the_two_rules_agree_in_the_relay_limit():
+    net = {r: _soft(r, chi_m=1e-4) for r in UPDATE_RULES}
+    for h in net.values():
+        h.reset(C0 + 24.0, state="twinned")
+    for t_c, s_mpa in [(24, 200), (24, 0), (120, 100), (40, 100), (24, 300), (150, 0)]:
+        for h in net.values():
+            h.update(s_mpa * 1e6, C0 + t_c)
+        np.testing.assert_allclose(net["thesis"].f_m, net["rate_independent"].f_m, atol=1e-9)
+
+
+def test_an_unknown_update_rule_is_refused():
+    with pytest.raises(InvalidParameter, match="update_rule"):
+        random_neurons(1).replace(update_rule="fast")
+
+
+def test_files_without_an_update_rule_load_as_the_thesis_rule(tmp_path):
+    nz = random_neurons(4, n=5).replace(update_rule="rate_independent")
+    p = tmp_path / "net.npz"
+    save_hrnn(p, nz, {})
+    assert load_hrnn(p)[0].update_rule == "rate_independent"
+    _rewrite(p, drop="update_rule")
+    assert load_hrnn(p)[0].update_rule == "thesis"
 
 
 # ------------------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from twin.app.cli import main
+from twin.sma.hrnn import load_hrnn
 
 DATA = Path(__file__).resolve().parents[1] / "twin" / "data" / "flexinol"
 FILES = [str(DATA / f"isobaric_{s}MPa.txt") for s in (50, 100, 200)]
@@ -26,7 +27,7 @@ def test_eval_json_reports_every_file(capsys):
     assert [f["path"] for f in out["files"]] == FILES
     for f in out["files"]:
         assert f["n"] == 499
-        assert 0 < f["rmse_strain"] < 6e-4
+        assert 0 < f["rmse_strain"] < 9.5e-4  # 5.2-9.1e-4 (models/materials/README.md)
         assert f["max_abs_error_strain"] >= f["rmse_strain"]
 
 
@@ -59,13 +60,15 @@ def test_fit_writes_a_model_that_eval_reads(tmp_path, capsys):
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
 
 
-def test_calibrate_writes_the_thesis_slope(tmp_path, capsys):
+def test_calibrate_writes_the_thesis_load_line_stresses(tmp_path, capsys):
     out = tmp_path / "cal.npz"
     raw = str(Path(__file__).resolve().parents[1] / "twin" / "data" / "materials" / "flexinol.npz")
     assert main(["hrnn", "calibrate", "--model", raw, "--out", str(out), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    assert rep["calibration"]["slope_pa_k"] == pytest.approx(3.5e6, rel=1e-3)
-    assert rep["temperature_at_low_stress_c"] == pytest.approx(85.0, abs=0.5)
+    assert rep["load_line_stress_at_low_temperature_mpa"] == pytest.approx(190.0, abs=0.05)
+    assert rep["load_line_stress_at_high_temperature_mpa"] == pytest.approx(225.0, abs=0.05)
+    cal, _ = load_hrnn(out)
+    assert float(cal.slope_pa_k[0]) == pytest.approx(rep["calibration"]["slope_pa_k"])
 
 
 BAD = {

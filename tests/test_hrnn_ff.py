@@ -25,8 +25,12 @@ TS = 0.02
 
 @pytest.fixture(scope="module")
 def wire_model() -> PairModel:
-    """The default wire as both tendons of the xz pair: the model is the plant (thesis 4.4)."""
-    return PairModel("xz", load_material().stacked(2), PairGeometry.from_params(PARAMS))
+    """The default wire as both tendons of the xz pair: the model is the plant (thesis 4.4).
+
+    With the thesis' update (3.12), as identified plane models have: the controller's
+    semi-implicit pair stepper refuses the rate-independent one."""
+    wire = load_material().replace(update_rule="thesis").stacked(2)
+    return PairModel("xz", wire, PairGeometry.from_params(PARAMS))
 
 
 def _close_on_model(model: PairModel, ff: PlaneFeedForward, theta_ref_deg, seconds: float):  # type: ignore[no-untyped-def]

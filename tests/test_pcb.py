@@ -18,6 +18,7 @@ from twin.sma.pcb import (
     PairGeometry,
     prestrained_fraction,
     simulate_cycle,
+    simulate_load_line,
     simulate_pair,
     solve_element_pair,
     solve_series_pair,
@@ -333,3 +334,68 @@ def test_default_material_cycle_stays_in_the_thesis_range():
     assert np.all(np.isfinite(th))
     assert np.all(tr.sigma_minus_pa >= 0) and np.all(tr.sigma_plus_pa >= 0)
     assert 20.0 < th[t_plus.size // 2 - 1] < 120.0
+
+
+# -- one tendon on the load line (2.17) and the rate-independent pair ---------------------------
+
+
+def test_load_line_of_the_equivalent_neuron_is_the_thesis_plateau():
+    """The neuron equivalent to Table 2.1 unloads on sigma_M(T) = 3.5 MPa/K (T - 30.7 C); the
+    single-tendon load line sigma = K (eps_p - eps) crosses it there (section 2.5), so heated from
+    24 C the tendon's equilibrium is sigma_M(T): 102.5 / 190 / 225 MPa at 60 / 85 / 95 C. The
+    rate-independent update lands within 0.8 MPa; the thesis' (3.12) drifts 7 MPa above."""
+    t = C0 + np.arange(24.0, 95.0 + 1e-9, 0.5)
+    plateau = 3.5 * (np.array([60.0, 85.0, 95.0]) - (25.0 + 20.0 / 3.5))
+    at = [int(np.argmin(np.abs(t - C0 - c))) for c in (60.0, 85.0, 95.0)]
+    ri = simulate_load_line(ThreePhaseNeurons.equivalent(update_rule="rate_independent"), t, GEOM)
+    np.testing.assert_allclose(ri.sigma_plus_pa[at] / 1e6, plateau, atol=0.8)
+    thesis = simulate_load_line(ThreePhaseNeurons.equivalent(), t, GEOM)
+    assert np.all(thesis.sigma_plus_pa[at] / 1e6 - plateau > 5.0)
+    # theta = L (eps_p - eps) / a and the slack antagonist's columns
+    np.testing.assert_allclose(
+        ri.theta_rad, GEOM.length_m * (EPS_P - ri.strain_plus) / GEOM.offset_m, rtol=1e-12
+    )
+    assert np.all(ri.sigma_minus_pa == 0.0)
+
+
+def test_load_line_refuses_bad_histories():
+    with pytest.raises(InvalidInput, match="temperatures_k"):
+        simulate_load_line(ThreePhaseNeurons.equivalent(), [C0 + 24.0, float("nan")], GEOM)
+
+
+def test_rate_independent_pair_is_redone_implicitly_where_the_sigma_k_minus_1_step_overshoots():
+    """The default (rate-independent) wire: with only the semi-implicit step a cluster of neurons
+    recovering at once overshoots, both wires detwin for good and the pair goes slack (measured:
+    27 -> 0 deg at 35.5 C); the implicit re-solve keeps the bend, and its stresses are the ones
+    each tendon's own law gives at the strains of the tube constraint."""
+    from twin.sma.material import load_material
+
+    nz = load_material()
+    temps = C0 + np.arange(24.0, 60.0 + 1e-9, 0.5)
+    kept, naive = AntagonisticPair(nz, nz, GEOM), AntagonisticPair(nz, nz, GEOM)
+    naive._keeps_extremes = False  # the thesis' semi-implicit scheme alone
+    for pair in (kept, naive):
+        pair.reset(C0 + 24.0, C0 + 24.0)
+    for t in temps[1:]:
+        sol = kept.advance(t, C0 + 24.0)
+        naive.advance(t, C0 + 24.0)
+    assert np.degrees(sol.theta_rad) > 30.0
+    assert abs(np.degrees(naive.solution.theta_rad)) < 5.0
+    for h, sigma, strain in (
+        (kept.plus, sol.sigma_plus_pa, sol.strain_plus),
+        (kept.minus, sol.sigma_minus_pa, sol.strain_minus),
+    ):
+        c, x = h.linearisation()
+        assert sigma == pytest.approx(max(0.0, float((strain - x) / c)), abs=0.6e6)
+    assert sol.sigma_plus_pa - sol.sigma_minus_pa == pytest.approx(
+        K * (EPS_P - sol.strain_plus), rel=1e-5
+    )
+
+
+def test_rate_independent_pair_of_200_neurons_stays_near_the_reference_table():
+    """equations.md 2's 200-neuron pair (computed with (3.12)) under the rate-independent update:
+    within 5 deg at every tabulated temperature (measured: at most 4.6 deg, at 74 C)."""
+    nz = material_200().replace(update_rule="rate_independent")
+    t_plus, traj = cycle(nz)
+    idx = [int(np.argmin(np.abs(t_plus[: t_plus.size // 2] - C0 - c))) for c in TABLE_T_C]
+    np.testing.assert_allclose(traj.theta_deg[idx], TABLE_200, atol=5.0)

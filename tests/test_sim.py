@@ -13,6 +13,7 @@ from twin.params import TwinParams
 from twin.sim.catheter import Twin
 from twin.sma.coupling import install_prestrain
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.sma.material import load_material
 
 PARAMS = TwinParams()
 
@@ -257,82 +258,83 @@ def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(materia
 
 
 # Recorded with ReferenceLoop (the loop as first written, commit 784d0ce, at the present physics
-# step and present-length strain; re-recorded 2026-12-16) on the default material, seed 0: tip [m]
+# step and present-length strain; re-recorded 2026-12-16 for the load-line calibrated,
+# rate-independent material) on the default material, seed 0: tip [m]
 # and stresses [Pa] at t = 5, 10, 15, 20 s.
 RECORDED_PULSE = [
     (
-        0.026368411038152018,
-        8.140588090383906e-05,
-        0.1284411045586097,
-        73156248.03573124,
-        34647529.63211464,
-        9423319.612983888,
-        9305708.703214446,
+        0.04138189901493345,
+        -5.524789385900617e-05,
+        0.12296872125376149,
+        102070590.72839332,
+        39779879.538788565,
+        9356202.434102237,
+        9437744.352044387,
     ),
     (
-        0.019860789412285626,
-        8.185274006266863e-05,
-        0.12999834350528194,
-        28467944.02238774,
-        0.0,
-        9448751.339671448,
-        9330971.876541821,
+        0.03299591134769823,
+        -5.596955100461949e-05,
+        0.1263657796603153,
+        48250380.33424744,
+        438177.6719132734,
+        9411063.130584208,
+        9492733.71315725,
     ),
     (
-        0.030331719032310855,
-        8.10504295364672e-05,
-        0.12726296281092872,
-        79378083.18123643,
-        34919983.25493212,
-        9403325.51671782,
-        9285695.724376826,
+        0.048011399829960937,
+        -5.451614548140673e-05,
+        0.11961752263543805,
+        113411585.54791531,
+        40360505.28689603,
+        9299475.749979395,
+        9381039.725505022,
     ),
     (
-        0.02218809035397035,
-        8.170081548915814e-05,
-        0.12949492160217216,
-        31877569.068314053,
-        0.0,
-        9440244.769936867,
-        9322459.030824907,
+        0.040199963762364475,
+        -5.534745504122132e-05,
+        0.12350402088362694,
+        61060234.50387512,
+        2083059.2199581538,
+        9363906.127876488,
+        9445585.70261254,
     ),
 ]
 RECORDED_RANDOM = [
     (
-        0.006583046399016178,
-        0.0008757504690172541,
-        0.13177826915748456,
-        68165517.5618629,
-        58855324.01809073,
-        58459705.06536847,
-        57205983.09302972,
+        0.011102130939383883,
+        -0.00460228445550842,
+        0.1312719556951877,
+        76841091.83407548,
+        61040619.79712139,
+        57709933.02633449,
+        64260095.65852601,
     ),
     (
-        -0.0043089216908630155,
-        0.004345022869210938,
-        0.13181190397029977,
-        63658431.714667976,
-        69784151.5728608,
-        70427187.17943084,
-        64234173.76010421,
+        0.0012825721913176736,
+        -0.0005164631471443978,
+        0.13199047158629126,
+        90075577.8638519,
+        89121884.49760816,
+        78470780.29103625,
+        78808818.70412928,
     ),
     (
-        -0.0032555290470681324,
-        0.003319859269549288,
-        0.13189136700745863,
-        76016098.44615033,
-        80517255.32621948,
-        84787822.56377587,
-        80082498.42491065,
+        -0.0005298779578621417,
+        -0.0005236927050822878,
+        0.13199721307187476,
+        100916930.7237735,
+        101665249.31162648,
+        99658825.00984879,
+        100399067.90583342,
     ),
     (
-        -0.003196122629360393,
-        0.007671413483727172,
-        0.13165257685484105,
-        74991439.86087169,
-        79523987.17738935,
-        98773856.13812004,
-        87899578.23813015,
+        -0.0005295437830576277,
+        0.0054956783736472385,
+        0.13184681757747765,
+        100913641.38971673,
+        101661898.21574904,
+        120727226.08394805,
+        113001844.0433134,
     ),
 ]
 
@@ -395,9 +397,20 @@ def record_trajectory(step, tw, inputs) -> dict[str, np.ndarray]:  # type: ignor
     return {key: np.array([row[key] for row in rows]) for key in rows[0]}
 
 
+def thesis_rule_material():  # type: ignore[no-untyped-def]
+    """The default material with the thesis' update (3.12): the dense comparison of two
+    implementations needs a loop in which last-bit differences stay last-bit. Under the
+    rate-independent update a neuron caught in its sigmoid's flank turns the strain-controlled
+    predictor into an iteration of gain ~4 (its transformation compliance over the elastic one), so
+    rounding differences grow up to the predictor's 2 MPa tolerance (measured: 1.45 MPa, mean
+    detwinned fraction 1.2e-3, joint angles 3.5e-4 rad over these 12 s); that comparison is
+    :func:`test_the_rate_independent_twin_stays_near_the_reference_kernels`."""
+    return load_material().replace(update_rule="thesis")
+
+
 def _recorded_trajectory() -> dict[str, np.ndarray]:
     if os.environ.get("CATHETER_TWIN_REGEN_GOLDEN") == "1":  # from the reference, never the Twin
-        loop = independent_loop(PARAMS, seed=0)
+        loop = independent_loop(PARAMS, seed=0, neurons=thesis_rule_material())
         got = record_trajectory(loop.step, loop.tw, trajectory_inputs(loop.tw.control_period_s))
         np.savez_compressed(TRAJECTORY_FILE, **got)
     with np.load(TRAJECTORY_FILE) as data:
@@ -421,7 +434,7 @@ def test_the_twin_follows_the_dense_recorded_reference_trajectory_every_period()
     """Every control period of 10 s (joint angles, temperatures, stresses, strains, phase
     fractions) against a recording made by the independent kernels of ``reference_models``."""
     want = _recorded_trajectory()
-    tw = Twin(PARAMS, seed=0)
+    tw = Twin(PARAMS, thesis_rule_material(), seed=0)
     got = record_trajectory(tw.step, tw, trajectory_inputs(tw.control_period_s))
     # the recording exercises the transformation: hot wires, detwinned fraction recovered, a bend
     assert want["temperature_k"].max() > 345.0
@@ -433,9 +446,31 @@ def test_the_twin_follows_the_dense_recorded_reference_trajectory_every_period()
 
 def test_the_independent_reference_reproduces_its_recording():
     """The recording is the reference kernels' (so the test above compares two implementations)."""
-    loop = independent_loop(PARAMS, seed=0)
+    loop = independent_loop(PARAMS, seed=0, neurons=thesis_rule_material())
     got = record_trajectory(loop.step, loop.tw, trajectory_inputs(loop.tw.control_period_s))
     assert not _trajectory_problems(got, _recorded_trajectory())
+
+
+def test_the_rate_independent_twin_stays_near_the_reference_kernels():
+    """The default material (rate-independent update) on the Twin and on the reference kernels,
+    the same 12 s: equal within the predictor tolerance's reach (see thesis_rule_material), the
+    bend within 0.4 deg (measured 0.30; the physics step's bar is 0.3 deg, docs/decisions.md)."""
+    loop = independent_loop(PARAMS, seed=0)
+    tw = Twin(PARAMS, seed=0)
+    assert tw.hrnn.neurons.update_rule == "rate_independent"
+    inputs = trajectory_inputs(tw.control_period_s)
+    ref = record_trajectory(loop.step, loop.tw, inputs)
+    got = record_trajectory(tw.step, tw, inputs)
+    # the planar bends: the sums of the xz and of the yz hinge angles
+    names = [tw.model.joint(j).name for j in range(tw.model.njnt)]
+    planes = [
+        [tw.model.jnt_qposadr[j] for j, n in enumerate(names) if p in n] for p in ("xz", "yz")
+    ]
+    bend = [np.degrees(np.stack([r["qpos_rad"][:, q].sum(1) for q in planes])) for r in (got, ref)]
+    assert np.max(np.abs(bend[0] - bend[1])) < 0.4  # measured 0.30 deg (yz, all four heated)
+    assert np.max(np.abs(got["stress_pa"] - ref["stress_pa"])) < 2.5e6
+    assert np.max(np.abs(got["mean_detwinned"] - ref["mean_detwinned"])) < 3e-3
+    np.testing.assert_array_equal(got["temperature_k"], ref["temperature_k"])
 
 
 @pytest.mark.parametrize(
@@ -523,7 +558,8 @@ def test_strain_and_stress_are_those_at_the_present_positions(timestep_s):
         np.testing.assert_allclose(state.strain, expected, rtol=0, atol=1e-9)
         worst_stress = max(worst_stress, float(np.max(np.abs(state.stress_pa - force / area))))
         c, x = tw.hrnn.linearisation()  # the network's own stress at that strain (3.19, 3.23)
-        np.testing.assert_allclose(state.stress_pa, np.maximum((expected - x) / c, 0.0), atol=1.0)
+        # 10 Pa: the present length's 1e-9 strain over the wire's compliance C ~ 3e-11 /Pa
+        np.testing.assert_allclose(state.stress_pa, np.maximum((expected - x) / c, 0.0), atol=10.0)
         moved = max(moved, float(np.max(np.abs(length - tw.data.ten_length))))
         np.testing.assert_allclose(state.tip_m, tip, rtol=0, atol=1e-12)
     assert worst_length < 1e-9 * p.tube.length_m  # 1e-9 strain; one step's motion is ~1e-5

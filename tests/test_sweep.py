@@ -1,6 +1,6 @@
 """catheter-twin sweep: the spec, the cases, the table, resume after SIGKILL, failures, engines.
 
-The sweeps here run short truth-sensor steps (4 s simulated, no per-case plots unless a test
+The sweeps here run short truth-sensor steps (8 s simulated, no per-case plots unless a test
 looks at them), so the whole file takes about a minute on 2 cores.
 """
 
@@ -38,7 +38,7 @@ SHORT = """
 [base]
 scenario = "step"
 sensor = "truth"
-duration_s = 4.0
+duration_s = 8.0
 theta_deg = 40.0
 plots = false
 """
@@ -124,7 +124,7 @@ BAD_SPECS = [
     ("colour = 1\n" + SHORT, "colour: unknown key"),
     (SHORT + "speed = 2.0\n", "base.speed: unknown key"),
     (
-        SHORT.replace("duration_s = 4.0", 'duration_s = "long"'),
+        SHORT.replace("duration_s = 8.0", 'duration_s = "long"'),
         "base.duration_s: expected a number",
     ),
     (SHORT + "[grid]\ncontroller = []\n", "grid.controller: empty axis"),

@@ -32,7 +32,7 @@ __all__ = [
 
 STRESS_TOLERANCE_PA = 2e6
 """Predictor-corrector mismatch above which the HRNN update is solved implicitly [Pa]."""
-BISECTION_STEPS = 24
+BISECTION_STEPS = 40
 """Bisection steps of the implicit HRNN update."""
 
 

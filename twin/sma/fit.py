@@ -38,7 +38,7 @@ from scipy.special import expit
 
 from twin.errors import InvalidInput, InvalidParameter
 from twin.sma.data import IsobaricCurve
-from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons, UpdateRule
 
 __all__ = [
     "ResidualFn",
@@ -59,6 +59,9 @@ __all__ = [
     "FitResult",
     "fit_three_phase",
     "LOOP_MARGIN",
+    "STATIC_MARGIN",
+    "DEFAULT_TWINNED_MPA",
+    "default_margin_pa",
     "HELD_OUT_SLOPE_MPA_K",
     "interpolation_baseline",
 ]
@@ -270,7 +273,31 @@ LOOP_MARGIN = 25.0
 """chi_m times the stress margin that keeps a neuron's state over a million updates: a twinned
 neuron at zero stress detwins by S(-chi_m sigma_M+/-) per update and a detwinned one bleeds by
 1 - S(chi_m (Delta sigma - sigma_M+/-)), so both margins need chi_m * margin >= 25 (e^-25 ~ 1e-11)
-when the twin updates the HRNN at 1 kHz for minutes (mujoco-modeling.md 6: the bleed)."""
+when the twin updates the HRNN at 1 kHz for minutes (mujoco-modeling.md 6: the bleed).
+
+With the rate-independent update (the default, :class:`~twin.sma.hrnn.ThreePhaseNeurons`) nothing
+accumulates over updates; the same margins then bound what a neuron loses once, at zero stress
+(S(-25) ~ 1e-11), so a released wire keeps its detwinned strain and a slack twinned one stays
+twinned."""
+
+
+STATIC_MARGIN = 10.0
+"""chi_m times the stress margin of the rate-independent update: nothing accumulates over
+updates, so the margin only bounds what a neuron holds at zero stress once, S(-10) = 4.5e-5 of
+its fraction (a released detwinned wire, a slack twinned one). 10 MPa at chi_m = 1e-6 /Pa; the
+25 MPa of :data:`LOOP_MARGIN` gave the calibrated pair a residual bend of 21 deg (band 5-20,
+docs/decisions.md 2026-12-16)."""
+
+DEFAULT_TWINNED_MPA = (10.0, 45.0)
+"""sigma_M+/- range [MPa] of the default fit: down to the static margin (the thesis' 3.6 fit
+drew 9-50 MPa; the data are fully detwinned at 50 MPa at low temperature)."""
+
+
+def default_margin_pa(update_rule: str, chi_m_per_pa: float) -> float:
+    """The loop margin m [Pa] a neuron set with this update rule and sharpness needs:
+    :data:`LOOP_MARGIN` / chi_m for the thesis' (3.12), :data:`STATIC_MARGIN` / chi_m for the
+    rate-independent update."""
+    return (STATIC_MARGIN if update_rule == "rate_independent" else LOOP_MARGIN) / chi_m_per_pa
 
 
 HELD_OUT_SLOPE_MPA_K = (8.0, 20.0)
@@ -544,8 +571,12 @@ def neuron_strains_with_sensitivity(
     e_austenite_pa: float = 70e9,
     e_martensite_pa: float = 30e9,
     transformation_strain: float = 0.053,
+    update_rule: UpdateRule = "thesis",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Neuron strains and their exact derivatives by forward sensitivity through (3.12)-(3.19).
+
+    With ``update_rule="rate_independent"`` f_M+ = min(max(f_M+(k-1), S_f), S_r), whose
+    derivative is that of the active bound, or the previous one where neither binds.
 
     Args:
         params: (4, n) = (T_f [K], a_f [Pa/K], sigma_M+/- [Pa], Delta sigma [Pa]).
@@ -558,6 +589,7 @@ def neuron_strains_with_sensitivity(
     tf, af, s0, width = (np.asarray(p, dtype=float) for p in params)
     n = tf.size
     chi, chia = chi_m_per_pa, chi_a_per_k
+    rate_independent = update_rule == "rate_independent"
     eps_t = transformation_strain
     inv_em = 1.0 / e_martensite_pa
     dinv = 1.0 / e_austenite_pa - inv_em
@@ -584,9 +616,14 @@ def neuron_strains_with_sensitivity(
         srv = expit(zf + chi * width)
         dsfv = (-chi * sfv * (1.0 - sfv)) * dsf
         dsrv = (-chi * srv * (1.0 - srv)) * (dsf - e_width)
-        diff = srv - sfv
-        dfm = dsfv + dfm * diff + fm * (dsrv - dsfv)
-        fm = np.clip(sfv + fm * diff, 0.0, 1.0)
+        if rate_independent:
+            below, above = fm < sfv, fm > srv
+            dfm = np.where(below, dsfv, np.where(above, dsrv, dfm))
+            fm = np.minimum(np.maximum(fm, sfv), srv)
+        else:
+            diff = srv - sfv
+            dfm = dsfv + dfm * diff + fm * (dsrv - dsfv)
+            fm = np.clip(sfv + fm * diff, 0.0, 1.0)
         fa = expit(chia * dt)
         dfa_tf = -chia * fa * (1.0 - fa)
 
@@ -693,7 +730,7 @@ def _design(
     schedules: Sequence[InputSchedule],
     curves: Sequence[IsobaricCurve],
     normalisation: Normalisation,
-    material: dict[str, float],
+    material: dict[str, Any],
 ) -> np.ndarray:
     neurons = _neurons(params, np.ones(params.shape[1]), **material)
     blocks = []
@@ -725,10 +762,13 @@ def fit_three_phase(
     ranges: NeuronRanges | None = None,
     refine: bool = False,
     refine_epochs: int = 30,
+    update_rule: UpdateRule = "rate_independent",
 ) -> FitResult:
     """Fit a three-phase stress-based network to isobaric curves (thesis 3.5.3 / 3.6 setting).
 
-    1. Draw ``n_neurons`` random neurons from ``ranges``.
+    1. Draw ``n_neurons`` random neurons from ``ranges`` (default: a_f from
+       :data:`HELD_OUT_SLOPE_MPA_K`, sigma_M+/- from :data:`DEFAULT_TWINNED_MPA`, the margins of
+       :func:`default_margin_pa`).
     2. Solve for w^2 >= 0 by NNLS on the training samples (weights-only LM converged, (3.7)).
     3. Re-seed (3.5.3): neurons that carry no weight are replaced, a ``reseed_fraction`` of them
        by mutated copies of weighted neurons (parents drawn with probability ~ w^2, Gaussian
@@ -743,6 +783,12 @@ def fit_three_phase(
     Returns:
         A :class:`FitResult`; ``neurons`` carries only the neurons with weight, and the fixed
         austenite neuron when ``normalisation="fixed_austenite"``.
+
+    The defaults are the ones measured to generalise best to a stress the fit never saw (fit on
+    50 + 200 MPa, predict 100 MPa; models/materials/README.md, docs/decisions.md 2026-12-16):
+    the rate-independent update, so that the fitted network is the one the loop runs at any
+    update rate; chi_m = 1e-6 /Pa; a_f in 8-20 MPa/K; no LM refinement (it fits the curves
+    fitted better and the held-out one worse).
     """
     if not curves:
         raise InvalidInput("fit_three_phase: no curves given")
@@ -756,7 +802,11 @@ def fit_three_phase(
             f"normalisation = {normalisation!r}; expected 'none', 'fixed_austenite' or 'thesis'"
         )
     t_start = time.perf_counter()
-    ranges = ranges or NeuronRanges(margin_pa=LOOP_MARGIN / chi_m_per_pa)
+    ranges = ranges or NeuronRanges(
+        slope_mpa_k=HELD_OUT_SLOPE_MPA_K,
+        twinned_mpa=DEFAULT_TWINNED_MPA,
+        margin_pa=default_margin_pa(update_rule, chi_m_per_pa),
+    )
     rng = np.random.default_rng(seed)
     material = {
         "chi_m_per_pa": chi_m_per_pa,
@@ -764,6 +814,7 @@ def fit_three_phase(
         "e_austenite_pa": e_austenite_pa,
         "e_martensite_pa": e_martensite_pa,
         "transformation_strain": transformation_strain,
+        "update_rule": update_rule,
     }
     schedules = [input_schedule(c, max_step_k) for c in curves]
     y = np.concatenate([c.strain for c in curves])
@@ -858,6 +909,7 @@ def fit_three_phase(
         "validation_every": validation_every,
         "normalisation": normalisation,
         "max_step_k": max_step_k,
+        "update_rule": update_rule,
         "refine": refine,
         "refine_epochs": refine_epochs,
         "initial_state": "austenite at 140 C, cooled at the first sample's stress in "
@@ -899,7 +951,7 @@ def _refine(
     va: np.ndarray,
     target: np.ndarray,
     normalisation: Normalisation,
-    material: dict[str, float],
+    material: dict[str, Any],
     epochs: int,
     ranges: NeuronRanges,
 ) -> tuple[np.ndarray, np.ndarray, LMResult]:

@@ -48,6 +48,8 @@ __all__ = [
     "ThreePhaseNeurons",
     "ThreePhaseState",
     "ThreePhaseHRNN",
+    "UPDATE_RULES",
+    "UpdateRule",
     "save_hrnn",
     "load_hrnn",
 ]
@@ -63,6 +65,7 @@ HRNN_UNITS: dict[str, str] = {
     "fixed_detwinned_weight": "1 (output uses weight**2)",
     "fixed_austenite_weight": "1 (output uses weight**2)",
     "chi_m_per_pa": "1/Pa",
+    "update_rule": "'thesis' (3.12) or 'rate_independent'",
     "chi_a_per_k": "1/K",
     "e_austenite_pa": "Pa",
     "e_martensite_pa": "Pa",
@@ -70,6 +73,9 @@ HRNN_UNITS: dict[str, str] = {
 }
 
 Representation = Literal["series", "parallel"]
+UpdateRule = Literal["thesis", "rate_independent"]
+UPDATE_RULES: tuple[str, ...] = ("thesis", "rate_independent")
+"""The f_M+ updates a neuron set may use (:attr:`ThreePhaseNeurons.update_rule`)."""
 # the hot loop's ufuncs, looked up once; einsum's C core without its Python wrapper (the same
 # computation: np.einsum hands the call to it when optimize is off) where numpy exposes it
 _add, _subtract, _multiply, _tanh = np.add, np.subtract, np.multiply, np.tanh
@@ -192,6 +198,13 @@ class ThreePhaseNeurons:
         fixed_detwinned_weight: Weight of the fixed always-M+ neuron of section 3.8.3, per tendon
             (shape ``()`` or ``(n_tendons,)``); 0 means absent.
         fixed_austenite_weight: Weight of the fixed always-austenite neuron of section 3.8.3.
+        update_rule: How f_M+ moves (:meth:`ThreePhaseHRNN.advance_unchecked`). ``"thesis"``:
+            (3.12), f_M+(k) = [1 - f_M+(k-1)] S_f + f_M+(k-1) S_r, a relay only as chi_m -> inf:
+            repeated at a held input it drifts to S_f / (1 - S_r + S_f), so its result depends on
+            the update rate. ``"rate_independent"``: f_M+(k) = min(max(f_M+(k-1), S_f), S_r),
+            the same thresholds and sigmoids, but the fraction moves only when the input crosses
+            into a sigmoid's flank (a play operator between the forward and the reverse curve),
+            so a held input holds the state for any number of updates and any soft chi_m.
     """
 
     temperature_f_k: np.ndarray
@@ -206,8 +219,13 @@ class ThreePhaseNeurons:
     transformation_strain: float = 0.053
     fixed_detwinned_weight: np.ndarray = field(default_factory=lambda: np.zeros(()))
     fixed_austenite_weight: np.ndarray = field(default_factory=lambda: np.zeros(()))
+    update_rule: UpdateRule = "thesis"
 
     def __post_init__(self) -> None:
+        if self.update_rule not in UPDATE_RULES:
+            raise InvalidParameter(
+                f"update_rule = {self.update_rule!r}; expected one of {list(UPDATE_RULES)}"
+            )
         arrays = {}
         for name in _ARRAY_FIELDS:
             arr = _finite_array(name, getattr(self, name))
@@ -276,7 +294,7 @@ class ThreePhaseNeurons:
         kw: dict[str, Any] = {n: np.tile(getattr(self, n), (n_tendons, 1)) for n in _ARRAY_FIELDS}
         kw.update({n: np.full(n_tendons, float(getattr(self, n))) for n in _BATCH_FIELDS})
         kw.update({n: getattr(self, n) for n in _SCALAR_FIELDS})
-        return ThreePhaseNeurons(**kw)
+        return ThreePhaseNeurons(**kw, update_rule=self.update_rule)
 
     def replace(self, **changes: Any) -> ThreePhaseNeurons:
         """A copy with some fields changed (validated again)."""
@@ -288,6 +306,7 @@ class ThreePhaseNeurons:
         """All fields as a dict (arrays copied, scalars as floats)."""
         d: dict[str, Any] = {n: np.array(getattr(self, n)) for n in _ARRAY_FIELDS + _BATCH_FIELDS}
         d.update({n: getattr(self, n) for n in _SCALAR_FIELDS})
+        d["update_rule"] = self.update_rule
         return d
 
     @classmethod
@@ -360,6 +379,7 @@ class ThreePhaseHRNN:
         self._inv_em = 1.0 / nz.e_martensite_pa
         self._dinv = 1.0 / nz.e_austenite_pa - 1.0 / nz.e_martensite_pa
         self._eps_t = nz.transformation_strain
+        self._rate_independent = nz.update_rule == "rate_independent"
         self._c_const = (
             self._inv_em * np.sum(self._w2, axis=-1)
             + self._wd2 * self._inv_em
@@ -521,8 +541,9 @@ class ThreePhaseHRNN:
 
         sigma_f = sigma_M+/- + a_f (T - T_f) f_A(k-1) and sigma_r = sigma_f - Delta sigma
         ((3.17), (3.18) with (3.20)-(3.22)); f_M+(k) = [1 - f_M+(k-1)] S(chi_m (sigma - sigma_f))
-        + f_M+(k-1) S(chi_m (sigma - sigma_r)) (3.12); f_A(k) = S(chi_a (T - T_f)) (3.13 with
-        T_r = T_f).
+        + f_M+(k-1) S(chi_m (sigma - sigma_r)) (3.12), or with ``update_rule="rate_independent"``
+        f_M+(k) = min(max(f_M+(k-1), S_f), S_r) (see :class:`ThreePhaseNeurons`); f_A(k) =
+        S(chi_a (T - T_f)) (3.13 with T_r = T_f).
 
         Args:
             stress_pa: The tendon stress driving f_M+ [Pa], scalar or per tendon: sigma(k) in the
@@ -565,6 +586,14 @@ class ThreePhaseHRNN:
         _add(zf, self._half_chi_width, zr)
         # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
         _tanh(z, z)
+        if self._rate_independent:
+            # f_M+(k) = min(max(f_M+(k-1), S_f), S_r); S_f <= S_r since sigma_r < sigma_f
+            z += 1.0
+            z *= 0.5
+            f_a[...] = z[1]
+            _maximum(f_m, zf, out=f_m)
+            _minimum(f_m, zr, out=f_m)
+            return
         # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f) = (1 + t_f + f_M+(k-1) (t_r - t_f)) / 2
         zr -= zf
         zr *= f_m
@@ -713,6 +742,7 @@ def save_hrnn(path: str | Path, neurons: ThreePhaseNeurons, metadata: dict[str, 
     arrays: dict[str, np.ndarray] = {n: np.asarray(getattr(neurons, n)) for n in _ARRAY_FIELDS}
     arrays.update({n: np.asarray(getattr(neurons, n)) for n in _BATCH_FIELDS})
     arrays.update({n: np.asarray(getattr(neurons, n)) for n in _SCALAR_FIELDS})
+    arrays["update_rule"] = np.asarray(neurons.update_rule)
     arrays["metadata_json"] = np.asarray(text)
     out = Path(path)
     folder = out.parent if str(out.parent) else Path(".")
@@ -757,6 +787,8 @@ def load_hrnn(path: str | Path) -> tuple[ThreePhaseNeurons, dict[str, Any]]:
             if missing:
                 raise DataFileError(f"{p}: missing array(s) {missing} in HRNN file")
             data = {n: npz[n] for n in required}
+            # files written before the rate-independent rule existed use the thesis' (3.12)
+            rule = str(npz["update_rule"][()]) if "update_rule" in names else "thesis"
     except DataFileError:
         raise
     except Exception as exc:  # truncated members: zlib.error, EOFError, BadZipFile, ValueError
@@ -782,7 +814,7 @@ def load_hrnn(path: str | Path) -> tuple[ThreePhaseNeurons, dict[str, Any]]:
     try:
         kw: dict[str, Any] = {n: data[n] for n in _ARRAY_FIELDS + _BATCH_FIELDS}
         kw.update({n: float(data[n]) for n in _SCALAR_FIELDS})
-        neurons = ThreePhaseNeurons(**kw)
+        neurons = ThreePhaseNeurons(**kw, update_rule=rule)  # type: ignore[arg-type]
     except (InvalidParameter, TypeError, ValueError) as exc:
         raise DataFileError(f"{p}: invalid HRNN parameters: {exc}") from None
     return neurons, meta

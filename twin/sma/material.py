@@ -4,15 +4,18 @@ Two files live in ``twin/data/materials/`` (package data; provenance in ``models
 
 * ``flexinol.npz``: the raw fit of a three-phase, stress-based HRNN to the three measured Flexinol
   isobaric curves (``twin/data/flexinol``).
-* ``flexinol_thesis.npz`` (the default): the same network mapped by :func:`calibrate` so that its
-  reverse transformation follows the thesis' sigma_M(85 C) = 190 MPa, sigma_M(95 C) = 225 MPa
-  (section 2.5). The measured wire transforms 10-20 K higher and its thresholds move about twice
-  as fast with stress (~8 MPa/K) as the thesis' 3.5 MPa/K.
+* ``flexinol_thesis.npz`` (the default): the same network mapped by :func:`calibrate` to the
+  thesis wire: sigma_M(85 C) = 190 MPa and sigma_M(95 C) = 225 MPa by the thesis' own definition,
+  where the optimal load line of one tendon on the tube crosses the unloading curves (section 2.5,
+  Figs 2.13b/2.14; :class:`ThesisTargets`, :func:`load_line_stresses`). The measured wire
+  transforms 10-20 K higher and its thresholds move about twice as fast with stress (~8 MPa/K).
 
-The calibration (:class:`Calibration`) keeps each neuron's temperature hysteresis Delta sigma /
-a_f and the neurons' spread in temperature at the pivot stress, and changes only how the
-thresholds move with stress: a_f -> k a_f, Delta sigma -> k Delta sigma, and T_f moved so that the
-neuron's forward threshold at the pivot stress lies ``temperature_offset_k`` lower than before.
+The calibration (:class:`Calibration`) keeps the neurons' spread in temperature at the pivot
+stress and changes how the thresholds move with stress: one slope a for all neurons, the thesis'
+stress hysteresis Delta = 60 MPa for each, T_f moved so that the neuron's forward threshold at the
+pivot stress lies ``temperature_offset_k`` lower than before; then the room-temperature floors
+(no neuron austenitic, none recovering at zero stress, at 24 C). :func:`fit_calibration` solves
+(offset, a) for the two load-line stresses.
 """
 
 from __future__ import annotations
@@ -230,6 +233,16 @@ class Calibration:
             at zero load, like the thesis wire's (sigma_M(24 C) < 0); a neuron that reverts at
             room temperature under the pretension and re-detwins on the next update makes the
             sigma(k-1) pair scheme chatter.
+        min_temperature_f_k: Lowest T_f after calibration [K] (25 C, the T_f of the neuron
+            equivalent to Table 2.1): no neuron is austenite at the 24 C ambient (f_A <= S(-5) =
+            0.7 %). Without it the 10 K lower thresholds of the load-line calibration left 13 % of
+            the wire austenitic at room temperature; heated once, that part never returned to
+            martensite at the low stresses after cooling and the pair's residual bend grew to
+            20-21 deg (docs/decisions.md 2026-12-16). 0 switches it off.
+        width_pa: Delta sigma of every neuron after calibration [Pa] (60 MPa = the thesis'
+            Delta = sigma_A - sigma_M, Table 2.1), widened to 2 m where needed; None keeps each
+            neuron's hysteresis in kelvin (Delta sigma' = a Delta sigma / a_f), which put the
+            measured wire's ~20 K (78 MPa at 3.9 MPa/K) into the thesis wire.
         weight_sum: sum w^2 of the transforming neurons after calibration (None: unchanged).
             The measured wire recovers 0.78 eps_T (4.1-4.6 % strain at 50-200 MPa); the thesis
             wire recovers all of eps_T = 0.053 (MAS: x+ + x- = 1) and is installed at
@@ -243,6 +256,8 @@ class Calibration:
     margin_pa: float = 25e6
     min_reverse_temperature_k: float = 297.15
     weight_sum: float | None = 1.0
+    min_temperature_f_k: float = 298.15
+    width_pa: float | None = 60e6
 
     def __post_init__(self) -> None:
         for name in ("temperature_offset_k", "slope_pa_k", "pivot_stress_pa"):
@@ -264,6 +279,12 @@ class Calibration:
             )
         if not (math.isfinite(self.margin_pa) and self.margin_pa >= 0):
             raise InvalidParameter(f"Calibration.margin_pa = {self.margin_pa!r}: must be >= 0")
+        if not (math.isfinite(self.min_temperature_f_k) and self.min_temperature_f_k >= 0):
+            raise InvalidParameter(
+                f"Calibration.min_temperature_f_k = {self.min_temperature_f_k!r}: must be >= 0 K"
+            )
+        if self.width_pa is not None and not (math.isfinite(self.width_pa) and self.width_pa > 0):
+            raise InvalidParameter(f"Calibration.width_pa = {self.width_pa!r}: must be > 0")
 
     def to_dict(self) -> dict[str, float | None]:
         return {k: (None if v is None else float(v)) for k, v in asdict(self).items()}
@@ -272,7 +293,8 @@ class Calibration:
 def calibrate(neurons: ThreePhaseNeurons, cal: Calibration) -> ThreePhaseNeurons:
     """Apply a :class:`Calibration` to every neuron (3.17), (3.18), (3.21).
 
-    a_f' = a (one slope for all neurons) and Delta sigma' = a Delta sigma / a_f; the forward
+    a_f' = a (one slope for all neurons) and Delta sigma' = ``cal.width_pa`` (or, with None,
+    a Delta sigma / a_f: the same hysteresis in kelvin); the forward
     threshold at the pivot stress, T_fwd(sigma_p) = T_f + (sigma_p - sigma_M+/-) / a_f, moves by
     -offset; T_f' follows from the line through it: T_f' = T_fwd(sigma_p) - offset -
     (sigma_p - sigma_M+/-') / a. So every threshold moves with stress at 1/a K/Pa as in the
@@ -282,7 +304,8 @@ def calibrate(neurons: ThreePhaseNeurons, cal: Calibration) -> ThreePhaseNeurons
     Loop margins: Delta sigma' >= 2 m and m <= sigma_M+/-' <= Delta sigma' - m. Stable at room
     temperature: where a neuron would start to recover at zero stress below T_min, i.e.
     T_f' + (Delta sigma' - sigma_M+/-' - m) / a < T_min, its T_f' is raised to meet T_min (its
-    thresholds move up rigidly). Raises InvalidParameter if a T_f' would not be > 0 K.
+    thresholds move up rigidly), and no T_f' lies below ``cal.min_temperature_f_k``. Raises
+    InvalidParameter if a T_f' would not be > 0 K.
     With ``weight_sum`` the squared weights are scaled to that sum
     (the fixed austenite neuron takes the rest, (3.10)); chi's are unchanged.
     """
@@ -292,11 +315,14 @@ def calibrate(neurons: ThreePhaseNeurons, cal: Calibration) -> ThreePhaseNeurons
     t_fwd_new = neurons.temperature_f_k + (sp - s0) / af - cal.temperature_offset_k
     af_new = np.full_like(af, cal.slope_pa_k)
     m = cal.margin_pa
-    width_new = np.maximum(cal.slope_pa_k * width / af, 2.0 * m)
+    width_new = np.maximum(
+        cal.slope_pa_k * width / af if cal.width_pa is None else np.full_like(af, cal.width_pa),
+        2.0 * m,
+    )
     s0_new = np.clip(s0, m, width_new - m)
     tf_new = t_fwd_new - (sp - s0_new) / af_new
     tf_floor = cal.min_reverse_temperature_k - (width_new - s0_new - m) / af_new
-    tf_new = np.maximum(tf_new, tf_floor)
+    tf_new = np.maximum(np.maximum(tf_new, tf_floor), cal.min_temperature_f_k)
     if np.any(tf_new <= 0):
         raise InvalidParameter(
             f"calibrate: {cal} gives T_f down to {tf_new.min():.1f} K; must stay > 0 K"
@@ -320,21 +346,23 @@ def calibrate(neurons: ThreePhaseNeurons, cal: Calibration) -> ThreePhaseNeurons
 
 @dataclass(frozen=True)
 class ThesisTargets:
-    """The thesis' transformation stresses (section 2.5; Table 2.1), read as the stresses at
-    which a fraction ``recovered`` of the detwinned strain is recovered on heating.
+    """The thesis' transformation stresses by its own definition (section 2.5, Figs 2.13b and
+    2.14, next to (2.18)-(2.19)): where the optimal load line sigma = K (eps_p - eps) (2.17) of
+    one tendon bending the tube alone crosses the unloading curves, i.e. the stress of the
+    single-tendon load-line equilibrium (:func:`twin.sma.pcb.simulate_load_line`) when the wire
+    is heated from ``ambient_k``.
 
     Attributes:
         stress_low_pa, temperature_low_k: sigma_M(85 C) = 190 MPa.
         stress_high_pa, temperature_high_k: sigma_M(95 C) = 225 MPa.
-        recovered: Which point of the spread reverse transformation the single-crystal sigma_M
-            line stands for (0.5: the middle).
+        ambient_k: Where the heating starts, the wire installed at its pre-strain [K].
     """
 
     stress_low_pa: float = 190e6
     temperature_low_k: float = 85.0 + _KELVIN
     stress_high_pa: float = 225e6
     temperature_high_k: float = 95.0 + _KELVIN
-    recovered: float = 0.05
+    ambient_k: float = 24.0 + _KELVIN
 
     @property
     def slope_pa_k(self) -> float:
@@ -343,51 +371,101 @@ class ThesisTargets:
         )
 
 
+def load_line_stresses(
+    neurons: ThreePhaseNeurons,
+    temperatures_k: Sequence[float],
+    *,
+    ambient_k: float = 24.0 + _KELVIN,
+    step_k: float = 0.5,
+) -> np.ndarray:
+    """Single-tendon load-line equilibrium stress [Pa] at each temperature of one heating from
+    ``ambient_k`` (section 2.5; :func:`twin.sma.pcb.simulate_load_line`), read by linear
+    interpolation between samples ``step_k`` apart."""
+    from twin.sma.pcb import simulate_load_line
+
+    top = max(temperatures_k)
+    n = max(2, math.ceil((top - ambient_k) / step_k) + 1)
+    temps = np.linspace(ambient_k, top, n)
+    sigma = simulate_load_line(neurons, temps).sigma_plus_pa
+    return np.interp(np.asarray(temperatures_k, dtype=float), temps, sigma)
+
+
 def fit_calibration(
     neurons: ThreePhaseNeurons,
     targets: ThesisTargets | None = None,
     *,
     pivot_stress_pa: float = 200e6,
-    iterations: int = 12,
-    tol_k: float = 0.05,
-    step_k: float = 0.1,
+    tol_pa: float = 0.05e6,
+    max_evaluations: int = 60,
     **cal_kw: Any,
 ) -> tuple[Calibration, dict[str, float]]:
-    """Find (offset, slope factor) so that the calibrated network recovers ``targets.recovered``
-    of its strain at 85 C under 190 MPa and at 95 C under 225 MPa.
+    """Find (offset, slope) so that the calibrated tendon's load-line equilibrium (2.17) reaches
+    190 MPa at 85 C and 225 MPa at 95 C (:class:`ThesisTargets`).
 
-    A fixed-point iteration: the temperature difference between the two stresses scales as 1/a,
-    and the offset moves the pair rigidly. Returns the calibration and a report (achieved
-    temperatures in C, iterations). ``cal_kw`` are the other :class:`Calibration` fields.
+    A damped Newton iteration on the two stress errors in MPa, started from the thesis slope and
+    no offset. Returns the calibration and a report (achieved
+    stresses in MPa, evaluations). ``cal_kw`` are the other :class:`Calibration` fields.
+
+    Raises:
+        InvalidParameter: No calibration within ``tol_pa`` of both targets.
     """
+    from twin.sma.fit import default_margin_pa
+
     tg = targets or ThesisTargets()
-    q = tg.recovered
-    dt_target = tg.temperature_high_k - tg.temperature_low_k
+    at = (tg.temperature_low_k, tg.temperature_high_k)
+    want = np.array([tg.stress_low_pa, tg.stress_high_pa]) / 1e6
+    calls = 0
+    cal_kw.setdefault("margin_pa", default_margin_pa(neurons.update_rule, neurons.chi_m_per_pa))
 
-    def temps(cal: Calibration) -> tuple[float, float]:
-        nz = calibrate(neurons, cal)
-        lo = transformation_temperatures(nz, tg.stress_low_pa, (q,), step_k=step_k)["heating"][q]
-        hi = transformation_temperatures(nz, tg.stress_high_pa, (q,), step_k=step_k)["heating"][q]
-        return lo, hi
+    def cal_of(x: np.ndarray) -> Calibration:
+        return Calibration(float(x[0]), float(x[1]) * 1e6, pivot_stress_pa, **cal_kw)
 
-    cal = Calibration(0.0, tg.slope_pa_k, pivot_stress_pa, **cal_kw)
-    t_lo, t_hi = temps(cal)
-    it = 0
-    for it in range(1, iterations + 1):  # noqa: B007
-        if not (math.isfinite(t_lo) and math.isfinite(t_hi) and t_hi > t_lo):
-            raise InvalidParameter(
-                f"fit_calibration: reverse transformation not found ({t_lo}, {t_hi} K)"
-            )
-        a = cal.slope_pa_k * (t_hi - t_lo) / dt_target
-        off = cal.temperature_offset_k + (t_lo - tg.temperature_low_k)
-        cal = Calibration(off, a, pivot_stress_pa, **cal_kw)
-        t_lo, t_hi = temps(cal)
-        if abs(t_lo - tg.temperature_low_k) < tol_k and abs(t_hi - tg.temperature_high_k) < tol_k:
+    def errors(x: np.ndarray) -> np.ndarray:
+        nonlocal calls
+        calls += 1
+        got = load_line_stresses(calibrate(neurons, cal_of(x)), at, ambient_k=tg.ambient_k)
+        return np.asarray(got / 1e6 - want)
+
+    # Newton on (offset [K], slope [MPa/K]) with a forward-difference Jacobian (steps of 0.2 K
+    # and 0.05 MPa/K: the stresses are read from a 0.5 K sampled heating, so much smaller steps
+    # see the sampling), each step at most 5 K and 1 MPa/K and halved until the error shrinks;
+    # slope kept >= 0.5 MPa/K.
+    x = np.array([0.0, tg.slope_pa_k / 1e6])
+    r = errors(x)
+    steps = np.array([0.2, 0.05])
+    while calls < max_evaluations and np.max(np.abs(r)) > tol_pa / 1e6:
+        jac = np.column_stack(
+            [(errors(x + np.eye(2)[i] * steps[i]) - r) / steps[i] for i in (0, 1)]
+        )
+        try:
+            dx = -np.linalg.solve(jac, r)
+        except np.linalg.LinAlgError:
             break
+        dx *= min(1.0, 1.0 / max(abs(dx[0]) / 5.0, abs(dx[1]) / 1.0, 1e-300))
+        lam = 1.0
+        while calls < max_evaluations:
+            x_new = x + lam * dx
+            x_new[1] = max(x_new[1], 0.5)
+            r_new = errors(x_new)
+            if np.max(np.abs(r_new)) < np.max(np.abs(r)):
+                x, r = x_new, r_new
+                break
+            lam *= 0.5
+        else:
+            break
+    sol_x = x
+    cal = cal_of(sol_x)
+    got = load_line_stresses(calibrate(neurons, cal), at, ambient_k=tg.ambient_k)
+    if np.max(np.abs(got / 1e6 - want)) > tol_pa / 1e6:
+        raise InvalidParameter(
+            f"fit_calibration: no calibration reaches the load-line targets {want.tolist()} MPa "
+            f"(best {np.round(got / 1e6, 2).tolist()} MPa at offset {cal.temperature_offset_k:.2f}"
+            f" K, slope {cal.slope_pa_k / 1e6:.3f} MPa/K)"
+        )
     report = {
-        "iterations": float(it),
-        "temperature_at_low_stress_c": t_lo - _KELVIN,
-        "temperature_at_high_stress_c": t_hi - _KELVIN,
+        "evaluations": float(calls),
+        "load_line_stress_at_low_temperature_mpa": float(got[0] / 1e6),
+        "load_line_stress_at_high_temperature_mpa": float(got[1] / 1e6),
     }
     return cal, report
 
@@ -473,7 +551,7 @@ def build_default_materials(
     *,
     n_neurons: int = 300,
     seed: int = 0,
-    refine: bool = True,
+    refine: bool = False,
 ) -> dict[str, Any]:
     """Fit ``flexinol.npz`` to the measured curves, derive ``flexinol_thesis.npz``, plot both.
 
@@ -517,15 +595,18 @@ def build_default_materials(
     cal, rep = fit_calibration(fit.neurons)
     thesis = calibrate(fit.neurons, cal)
     pair = antagonistic_check(thesis)
+    pair_full_duty = antagonistic_check(thesis, peak_c=102.0)
     thesis_meta = {
         **provenance,
         "kind": "flexinol.npz calibrated to the thesis wire (section 2.5): sigma_M(85 C) = "
-        "190 MPa, sigma_M(95 C) = 225 MPa as the onset (5 %) of the reverse transformation",
+        "190 MPa, sigma_M(95 C) = 225 MPa where the single-tendon load line (2.17) crosses the "
+        "unloading curves (the load-line equilibrium heated from 24 C)",
         "calibration": cal.to_dict(),
         "calibration_targets": asdict(ThesisTargets()),
         "calibration_report": rep,
         "characteristics": characteristics(thesis),
         "antagonistic_pair_24_95_24_c": pair,
+        "antagonistic_pair_24_102_24_c": pair_full_duty,
         "n_neurons": thesis.n_neurons,
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -27,6 +27,15 @@ chatters for large temperature steps (equations.md 2: Delta theta up to 187 deg 
 temperature in increments of at most ``max_temperature_step_k`` = 0.05 K. A plain fixed-point
 iteration of sigma(k) inside a step was tried and rejected: with 1 K steps it settles on the slack
 branch (theta = 0 throughout), so sub-stepping is the only safe way offered.
+
+With the rate-independent update (:class:`~twin.sma.hrnn.ThreePhaseNeurons`) sub-stepping is not
+enough: a neuron keeps the extremes of its input, so one overshoot of the sigma(k-1) step (a cluster
+of neurons transforming at once) detwins both wires for good (measured on the default material:
+theta 27 -> 0 deg, both slack, at 35.5 C). A step whose stresses move by more than
+``PAIR_TOLERANCE_PA`` is then redone implicitly (:meth:`AntagonisticPair._implicit_step`: the
+tube's delta by Brent's method, each tendon's stress consistent with its own update). A single
+tendon on the tube, the load line of the thesis' transformation stresses, is
+:func:`simulate_load_line`.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
+import scipy.optimize
 from scipy.special import expit
 
 from twin.errors import InvalidInput, InvalidParameter
@@ -53,9 +63,21 @@ __all__ = [
     "simulate_pair",
     "simulate_cycle",
     "SeriesPairStepper",
+    "simulate_load_line",
 ]
 
 DEFAULT_MAX_TEMPERATURE_STEP_K = 0.05
+PAIR_TOLERANCE_PA = 0.5e6
+"""Largest stress change a semi-implicit series pair step may make before it is redone
+implicitly (:meth:`AntagonisticPair._implicit_step`) [Pa]."""
+PAIR_DELTA_XTOL = 1e-9
+"""Tolerance of the tube's delta in the implicit pair step (theta to ~1e-5 deg)."""
+PAIR_STRESS_XTOL_PA = 1e3
+"""Tolerance of a tendon's stress in the implicit pair step [Pa]."""
+LOAD_LINE_TOLERANCE_PA = 0.01e6
+"""Largest load-line residual accepted from the predictor in :func:`simulate_load_line` [Pa]."""
+LOAD_LINE_BISECTIONS = 32
+"""Bisection steps of the implicit load-line update (0 .. K eps_p = 464 MPa to ~1e-7 MPa)."""
 
 
 @dataclass(frozen=True)
@@ -272,6 +294,30 @@ def _prestrained_fraction(w2: float, wd2: float, eps_t: float, prestrain: float)
     return float(np.clip((prestrain / eps_t - wd2) / w2, 0.0, 1.0))
 
 
+def _strain_controlled_stress(
+    hrnn: ThreePhaseHRNN, before: ThreePhaseState, temperature_k: float, strain: float
+) -> float:
+    """Stress of a strain-controlled series tendon after one update from ``before``: the
+    sigma >= 0 with sigma = max(0, (eps - X) / C) of the network updated at sigma (3.19, 3.23),
+    by bisection (r = sigma - (eps - X(sigma)) / C(sigma) increases with sigma). The network is
+    left updated at the returned stress."""
+
+    def residual(sigma: float) -> float:
+        hrnn.set_state(before)
+        hrnn.update(sigma, temperature_k)
+        c, x = hrnn.linearisation()
+        return sigma - max(0.0, float((strain - x) / c))
+
+    if residual(0.0) >= 0.0:
+        return 0.0  # slack at zero stress (2.8.2)
+    hi = 1e6
+    while residual(hi) < 0.0 and hi < 1e10:  # bracket the root
+        hi *= 4.0
+    sigma = float(scipy.optimize.brentq(residual, 0.0, hi, xtol=PAIR_STRESS_XTOL_PA))
+    residual(sigma)
+    return sigma
+
+
 @dataclass(frozen=True)
 class PairState:
     """A copy of the full state of an :class:`AntagonisticPair`."""
@@ -316,6 +362,12 @@ class AntagonisticPair:
         self.representation: Representation = representation
         self.plus = ThreePhaseHRNN(neurons_plus, representation)
         self.minus = ThreePhaseHRNN(neurons_minus, representation)
+        # the rate-independent update keeps an overshoot of the sigma(k-1) step for good; the
+        # thesis' (3.12) relaxes it on the next steps, so its scheme stays the thesis' own
+        self._keeps_extremes = "rate_independent" in (
+            neurons_plus.update_rule,
+            neurons_minus.update_rule,
+        )
         self.max_temperature_step_k = float(max_temperature_step_k)
         self.temperature_plus_k = float("nan")
         self.temperature_minus_k = float("nan")
@@ -434,15 +486,65 @@ class AntagonisticPair:
                 raise InvalidInput(f"{name} = {t!r}: must be finite and > 0 K")
         sol = self.solution
         if self.representation == "series":
+            before = (self.plus.state, self.minus.state)
             self.plus.update(sol.sigma_plus_pa, temperature_plus_k)
             self.minus.update(sol.sigma_minus_pa, temperature_minus_k)
+            new = self._solve()
+            miss = max(
+                abs(new.sigma_plus_pa - sol.sigma_plus_pa),
+                abs(new.sigma_minus_pa - sol.sigma_minus_pa),
+            )
+            if miss > PAIR_TOLERANCE_PA and self._keeps_extremes:
+                new = self._implicit_step(before, temperature_plus_k, temperature_minus_k)
+            self.solution = new
         else:  # per-neuron sigma_i(k-1), stored (clipped at 0) by the last solve
             self.plus.update(None, temperature_plus_k)
             self.minus.update(None, temperature_minus_k)
-        self.solution = self._solve()
+            self.solution = self._solve()
         self.temperature_plus_k = float(temperature_plus_k)
         self.temperature_minus_k = float(temperature_minus_k)
         return self.solution
+
+    def _implicit_step(
+        self,
+        before: tuple[ThreePhaseState, ThreePhaseState],
+        temperature_plus_k: float,
+        temperature_minus_k: float,
+    ) -> PairSolution:
+        """The series step redone so that each tendon is updated with the stress it carries after
+        the step (the semi-implicit sigma(k-1) step missed it by more than
+        ``PAIR_TOLERANCE_PA``, e.g. when a cluster of neurons transforms at once). Used when a
+        tendon has the rate-independent update only.
+
+        Unknown: the tube's delta = eps_p - eps+ = eps- - eps_p (2.43)-(2.45). For a trial delta
+        each tendon is strain-controlled and its stress is the fixed point sigma =
+        max(0, (eps - X(sigma)) / C(sigma)) of an update from its state ``before``
+        (:func:`_strain_controlled_stress`); the tube residual sigma+ - sigma- - K delta falls
+        with delta, so delta is found by bisection. Without it the rate-independent update
+        (:class:`~twin.sma.hrnn.ThreePhaseNeurons`) keeps the overshoot of the sigma(k-1) step: a
+        stress spike detwins both wires for good (measured: theta 27 -> 0 deg, both slack).
+        """
+        g = self.geometry
+        eps_p, k_tube = g.prestrain, g.stiffness_pa
+        tendons = (
+            (self.plus, before[0], temperature_plus_k),
+            (self.minus, before[1], temperature_minus_k),
+        )
+
+        def stresses(delta: float) -> tuple[float, float]:
+            sp = _strain_controlled_stress(*tendons[0], eps_p - delta)
+            sm = _strain_controlled_stress(*tendons[1], eps_p + delta)
+            return sp, sm
+
+        def tube_residual(delta: float) -> float:
+            sp, sm = stresses(delta)
+            return sp - sm - k_tube * delta
+
+        delta = float(scipy.optimize.brentq(tube_residual, -eps_p, eps_p, xtol=PAIR_DELTA_XTOL))
+        sp, sm = stresses(delta)  # leaves both networks updated at these stresses
+        return PairSolution(
+            sp, sm, eps_p - delta, eps_p + delta, float(g.length_m * delta / g.offset_m)
+        )
 
     def advance(self, temperature_plus_k: float, temperature_minus_k: float) -> PairSolution:
         """Move from the present temperatures to new ones safely.
@@ -569,6 +671,12 @@ class SeriesPairStepper:
             raise InvalidInput(
                 f"SeriesPairStepper: neurons of shape (2, n) expected, got {neurons.shape}"
             )
+        if neurons.update_rule != "thesis":
+            raise InvalidInput(
+                f"SeriesPairStepper: neurons with update_rule {neurons.update_rule!r}; its "
+                "semi-implicit step needs the thesis' (3.12) update (AntagonisticPair redoes "
+                "the steps of a rate-independent pair implicitly)"
+            )
         if not (math.isfinite(max_temperature_step_k) and max_temperature_step_k > 0):
             raise InvalidParameter(
                 f"max_temperature_step_k = {max_temperature_step_k!r}: must be finite and > 0"
@@ -658,3 +766,98 @@ class SeriesPairStepper:
         self.sigma_plus_pa, self.sigma_minus_pa = sp, sm
         self.temperature_plus_k, self.temperature_minus_k = tp, tm
         self.theta_rad = self._theta_per_pa * (sp - sm)
+
+
+# --------------------------------------------------------------------------------------------
+# One tendon on the tube: the load line (2.17)
+# --------------------------------------------------------------------------------------------
+
+
+def simulate_load_line(
+    neurons: ThreePhaseNeurons,
+    temperatures_k: Any,
+    params: TwinParams | PairGeometry | None = None,
+    *,
+    max_temperature_step_k: float = DEFAULT_MAX_TEMPERATURE_STEP_K,
+) -> PairTrajectory:
+    """Quasi-static single tendon bending the tube alone: the load line sigma = K (eps_p - eps)
+    (2.17, K = E I / (a^2 A), 2.42), theta = L (eps_p - eps) / a.
+
+    The thesis reads its transformation stresses where this line crosses the unloading curves
+    (section 2.5, Figs 2.13b/2.14: sigma_M(85 C) = 190 MPa, sigma_M(95 C) = 225 MPa for a =
+    1.2 mm). The tendon is installed as :meth:`AntagonisticPair.reset` does ("prestrained": just
+    taut at theta = 0, first sample's temperature); each later sample is reached in sub-steps of
+    at most ``max_temperature_step_k``, each an implicit series update: the stress sigma(k) with
+    which the network is updated is the one on the load line at the strain it produces, eps =
+    C sigma + X (3.19, 3.23), found by bisection where the predictor sigma(k-1) misses it by more
+    than ``LOAD_LINE_TOLERANCE_PA`` (the semi-implicit sigma(k-1) step leaves +-0.5 MPa of
+    scheme noise in the equilibrium with the rate-independent update, which keeps the
+    extremes of its input). Slack (2.8.2) at sigma = 0. The absent antagonist's columns are
+    zero.
+    """
+    if neurons.batch_shape != ():
+        raise InvalidInput(f"simulate_load_line: one network expected, got {neurons.shape}")
+    if not (math.isfinite(max_temperature_step_k) and max_temperature_step_k > 0):
+        raise InvalidParameter(
+            f"max_temperature_step_k = {max_temperature_step_k!r}: must be finite and > 0"
+        )
+    temps = np.asarray(temperatures_k, dtype=float).ravel()
+    if temps.size == 0 or not np.all(np.isfinite(temps)) or np.any(temps <= 0):
+        raise InvalidInput("temperatures_k: must be a non-empty history of finite values > 0 K")
+    g = params if isinstance(params, PairGeometry) else PairGeometry.from_params(params)
+    net = ThreePhaseHRNN(neurons, "series")
+    f0 = prestrained_fraction(neurons, g.prestrain)
+    net.reset(float(temps[0]), 0.0, state="detwinned", detwinned_fraction=f0)
+
+    k_tube, eps_p = g.stiffness_pa, g.prestrain
+
+    def load_line(sigma_pa: float) -> tuple[float, float]:
+        """(residual, strain) of the present state at ``sigma_pa``: the residual sigma -
+        K (eps_p - eps(sigma)) increases with sigma (eps = C sigma + X, X non-decreasing)."""
+        c, x = net.linearisation()
+        strain = float(c * sigma_pa + x)
+        return sigma_pa - k_tube * (eps_p - strain), strain
+
+    def solve_static() -> tuple[float, float]:
+        c, x = net.linearisation()
+        sigma = max(0.0, float(k_tube * (eps_p - x) / (1.0 + k_tube * c)))
+        return sigma, float(c * sigma + x) if sigma > 0 else eps_p
+
+    sigma, strain = solve_static()
+    sigmas, strains = [sigma], [strain]
+    t_now = float(temps[0])
+    for t_next in temps[1:].tolist():
+        n = max(1, math.ceil(abs(t_next - t_now) / max_temperature_step_k - 1e-9))
+        for k in range(1, n + 1):
+            t = t_now + (t_next - t_now) * (k / n)
+            before = net.state
+            net.update(sigma, t)  # predictor: the last stress
+            res, strain = load_line(sigma)
+            if abs(res) <= LOAD_LINE_TOLERANCE_PA:
+                continue
+            lo, hi = (0.0, sigma) if res > 0 else (sigma, k_tube * eps_p)
+            for _ in range(LOAD_LINE_BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                net.set_state(before)
+                net.update(mid, t)
+                res, strain = load_line(mid)
+                lo, hi = (lo, mid) if res > 0 else (mid, hi)
+            sigma = 0.5 * (lo + hi)
+            net.set_state(before)
+            net.update(sigma, t)
+            if load_line(sigma)[0] > 0 and sigma <= 2 * LOAD_LINE_TOLERANCE_PA:
+                sigma = 0.0  # slack (2.8.2): the wire's natural length exceeds the tube's
+            strain = float(net.strain(sigma)) if sigma > 0 else eps_p
+        t_now = t_next
+        sigmas.append(sigma)
+        strains.append(strain)
+    sig = np.array(sigmas)
+    eps = np.array(strains)
+    zeros = np.zeros_like(sig)
+    return PairTrajectory(
+        theta_rad=g.length_m * (g.prestrain - eps) / g.offset_m,
+        sigma_plus_pa=sig,
+        sigma_minus_pa=zeros,
+        strain_plus=eps,
+        strain_minus=zeros + g.prestrain,
+    )

@@ -16,7 +16,7 @@ from typing import Any
 from twin.errors import InvalidInput
 from twin.sma.data import read_isobaric_files
 from twin.sma.fit import curve_errors, fit_three_phase, predict_strain
-from twin.sma.hrnn import ThreePhaseNeurons, load_hrnn, save_hrnn
+from twin.sma.hrnn import UPDATE_RULES, ThreePhaseNeurons, load_hrnn, save_hrnn
 from twin.sma.material import (
     ThesisTargets,
     calibrate,
@@ -50,6 +50,7 @@ def _fit(args: argparse.Namespace) -> int:
         rounds=args.rounds,
         chi_m_per_pa=args.chi_m,
         refine=args.refine,
+        update_rule=args.update_rule,
     )
     files = _file_report(result.neurons, curves)
     meta = {
@@ -144,6 +145,13 @@ def register(subparsers: Any) -> None:
     f.add_argument("--seed", type=int, default=0, help="seed of the neuron draws")
     f.add_argument("--rounds", type=int, default=30, help="re-seeding rounds (default 30)")
     f.add_argument("--chi-m", type=float, default=1e-6, help="chi_m [1/Pa] (default 1e-6)")
+    f.add_argument(
+        "--update-rule",
+        choices=UPDATE_RULES,
+        default="rate_independent",
+        help="f_M+ update: rate_independent (default: a held input holds the state at any "
+        "update rate) or thesis (eq. 3.12)",
+    )
     f.add_argument(
         "--refine", action="store_true", help="LM refinement of all neuron parameters (slower)"
     )
