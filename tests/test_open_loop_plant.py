@@ -48,3 +48,23 @@ def test_pulse_fast_sixth_cycle_peak_is_340_to_360_k(tmp_path):
     assert len(peaks) >= 8
     assert 340.0 <= peaks[5] + 273.15 <= 360.0  # thesis: about 350 K by the sixth cycle (in C here)
     assert np.all(np.diff(peaks[:6]) > 0)  # the slow mode charges up cycle by cycle
+
+
+@pytest.mark.slow
+def test_the_residual_bend_holds_for_ten_minutes_at_room_temperature(tmp_path):
+    """Issue 13: xz+ at 75 % duty for 40 s, then 12 simulated minutes at zero duty. From 2 min
+    after switch-off (the wire back at ambient within 0.04 K) the residual bend stays within
+    0.01 deg for 10 minutes (measured: 16.888 deg, drift 1.4e-4 deg, the thermal tail), and the
+    detwinned fractions do not move: the rate-independent update holds a held input."""
+    table = tmp_path / "duty.csv"
+    table.write_text("t_s,xz+,xz-,yz+,yz-\n0,0.75,0,0,0\n40,0,0,0,0\n")
+    scenario = make_scenario("open-loop", input_path=table, duration_s=760.0)
+    run_on_twin(scenario, load_params(), tmp_path / "run", progress=False)
+    import h5py
+
+    with h5py.File(tmp_path / "run" / "log.h5") as f:
+        t, theta, fm = f["t_s"][:], f["theta_deg"][:], f["fraction_detwinned"][:]
+    held = t >= 160.0
+    assert 5.0 <= theta[held][0] <= 20.0
+    assert np.ptp(theta[held]) < 0.01
+    assert np.max(np.ptp(fm[held], axis=0)) < 1e-6

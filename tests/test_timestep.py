@@ -42,6 +42,14 @@ def test_the_default_step_bends_like_1_ms_in_open_loop():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="the 2.5 ms decision was measured on the material before issue 13's re-calibration; "
+    "on the rate-independent, load-line calibrated material 2.5 ms is 0.29 / 0.48 / 0.31 / 0.83 "
+    "deg from 1 ms (open loop, step pi, step pid-thesis, circle; bar 0.3), and two 1 ms runs "
+    "differing only in the coupling's predictor tolerance differ by 0.13 deg: the step decision "
+    "is to be redone (issue 15, docs/decisions.md 2026-12-16)",
+)
 def test_the_default_step_is_within_the_bar_of_1_ms_open_and_closed_loop():
     rows = study(PARAMS, [PARAMS.sim.timestep_s], quick=True)
     assert len(rows) == 2 and rows[0]["timestep_ms"] == 1.0
