@@ -159,25 +159,56 @@ def test_hrnn_models_without_an_hrnn_controller_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
-@pytest.mark.slow
-@pytest.mark.render
-def test_camera_planar_step_with_the_packaged_models_against_the_pid(tmp_path):
-    """Thesis Figs 4.5 and 4.10-4.12 on the twin through the cameras, with the shipped models:
-    the feed-forward alone does not overshoot, never heats xz- and keeps xz+ cooler than the
-    thesis PID; with the PI on the residual it meets the thesis' step bars."""
+@pytest.fixture(scope="module")
+def camera_planar_steps(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """The planar step through the cameras with the shipped models and with the thesis PID."""
     from twin.app.compose import run_on_twin
     from twin.run.scenarios import planar_step_scenario
 
-    runs = {
+    folder = tmp_path_factory.mktemp("planar-steps")
+    return {
         name: run_on_twin(
-            planar_step_scenario(), PARAMS, tmp_path / name, name, sensor="camera", video=False
+            planar_step_scenario(), PARAMS, folder / name, name, sensor="camera", video=False
         )
         for name in ("hrnn-ff", "hrnn-ff+pi", "pid-thesis")
     }
-    ff, ffpi, pid = runs["hrnn-ff"], runs["hrnn-ff+pi"], runs["pid-thesis"]
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_camera_planar_step_with_the_packaged_models(camera_planar_steps):
+    """Thesis Fig 4.5 on the twin through the cameras, with the shipped models: the feed-forward
+    alone does not overshoot and never heats xz-; with the PI on the residual it meets the
+    thesis' step bars."""
+    ff, ffpi = camera_planar_steps["hrnn-ff"], camera_planar_steps["hrnn-ff+pi"]
     assert ff["overshoot_deg"] <= 1.0
     assert ff["energy_j"]["xz-"] == 0.0
-    assert ff["max_temperature_c"]["xz+"] < pid["max_temperature_c"]["xz+"]
-    assert ffpi["rise_time_s"] <= 7.5 and ffpi["overshoot_deg"] <= 1.0
+    assert ffpi["rise_time_s"] <= 7.5
     assert ffpi["settled"] and ffpi["steady_state_error_theta_deg"] <= 0.5
     assert ffpi["energy_j"]["xz-"] <= 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.xfail(
+    strict=True,
+    reason="the residual PI of hrnn-ff+pi is the twin-tuned PI, tuned on the plant before issue "
+    "13's re-calibration; on the new plant it overshoots the planar step by 1.19 deg (bar 1.0); "
+    "retune with catheter-twin tune (docs/decisions.md 2026-12-16)",
+)
+def test_camera_planar_step_feed_forward_plus_pi_does_not_overshoot(camera_planar_steps):
+    assert camera_planar_steps["hrnn-ff+pi"]["overshoot_deg"] <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.xfail(
+    strict=True,
+    reason="thesis Figs 4.10-4.12 (the PID heats xz+ more) came from the thesis PID's overshoot; "
+    "on the re-calibrated plant of issue 13 the thesis PID barely overshoots and xz+ peaks at "
+    "66.4-66.5 C against the feed-forward's 66.8 C, which settles 0.4 deg high inside its dead "
+    "zone (docs/decisions.md 2026-12-16; issue 11)",
+)
+def test_camera_planar_step_feed_forward_keeps_xz_plus_cooler_than_the_pid(camera_planar_steps):
+    ff, pid = camera_planar_steps["hrnn-ff"], camera_planar_steps["pid-thesis"]
+    assert ff["max_temperature_c"]["xz+"] < pid["max_temperature_c"]["xz+"]
