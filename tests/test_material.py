@@ -92,6 +92,7 @@ def test_the_old_onset_calibration_misses_the_load_line_by_the_review_numbers():
     assert np.all(sigma / 1e6 < [185.0, 220.0])
 
 
+@pytest.mark.slow  # about 50 s: two heatings of the pair with its implicit steps
 def test_calibrated_material_bends_the_pair_like_the_thesis(thesis):
     """PCB pair (section 2.8): about 90 deg at most, residual about 10 deg (band 5-20); 95 C and
     the 100 % duty steady state 102 C (issue 13: 80-100 deg there)."""

@@ -320,6 +320,7 @@ def test_bad_inputs_are_refused():
 MATERIAL = ROOT / "twin" / "data" / "materials" / "flexinol_thesis.npz"
 
 
+@pytest.mark.slow  # about 25 s: the rate-independent pair's implicit steps
 @pytest.mark.skipif(not MATERIAL.exists(), reason="default material not generated yet")
 def test_default_material_cycle_stays_in_the_thesis_range():
     from twin.sma.hrnn import load_hrnn
@@ -392,6 +393,7 @@ def test_rate_independent_pair_is_redone_implicitly_where_the_sigma_k_minus_1_st
     )
 
 
+@pytest.mark.slow  # about 25 s: the rate-independent pair's implicit steps
 def test_rate_independent_pair_of_200_neurons_stays_near_the_reference_table():
     """equations.md 2's 200-neuron pair (computed with (3.12)) under the rate-independent update:
     within 5 deg at every tabulated temperature (measured: at most 4.6 deg, at 74 C)."""
