@@ -453,10 +453,9 @@ def fit_calibration(
             lam *= 0.5
         else:
             break
-    sol_x = x
-    cal = cal_of(sol_x)
-    got = load_line_stresses(calibrate(neurons, cal), at, ambient_k=tg.ambient_k)
-    if np.max(np.abs(got / 1e6 - want)) > tol_pa / 1e6:
+    cal = cal_of(x)
+    got = (r + want) * 1e6  # the load-line stresses at x, from its last evaluation
+    if np.max(np.abs(r)) > tol_pa / 1e6:
         raise InvalidParameter(
             f"fit_calibration: no calibration reaches the load-line targets {want.tolist()} MPa "
             f"(best {np.round(got / 1e6, 2).tolist()} MPa at offset {cal.temperature_offset_k:.2f}"
