@@ -23,8 +23,11 @@ from scipy.linalg import expm
 from scipy.special import expit
 
 from twin.sim.catheter import Twin
-from twin.sma.coupling import install_prestrain
+from twin.sma.coupling import install_prestrain, structure_compliance
 from twin.sma.hrnn import ThreePhaseHRNN
+
+TOLERANCE_PA = 0.05e6
+"""The coupling's stress tolerance (``twin.sma.coupling.STRESS_TOLERANCE_PA``)."""
 
 
 @dataclass
@@ -170,44 +173,86 @@ class ReferenceLoop:
         strain = self.strain()
         previous = self.temperature_hrnn_k
         step_k = tw.params.loop.max_temperature_step_k
+        hold_k, hold_pa = (
+            (1e-5, TOLERANCE_PA)
+            if tw.hrnn.neurons.update_rule == "rate_independent"
+            else (step_k, 2e6)
+        )
         d_temperature = float(np.max(np.abs(temperature - previous)))
         c, x = tw.hrnn.linearisation()
-        d_stress = float(np.max(np.abs(np.maximum((strain - x) / c, 0.0) - tw.stress_pa)))
-        if d_temperature < step_k and d_stress < 2e6:
+        sigma = np.maximum((strain - x) / c, 0.0)
+        d_stress = float(np.max(np.abs(sigma - tw.stress_pa)))
+        if d_temperature < hold_k and d_stress < hold_pa:
             self.apply_coupling()
             return
+        m, d = tw.model, tw.data
+        stiffness = (
+            np.where(sigma > 0.0, m.tendon_stiffness, 0.0)
+            if tw.params.loop.coupling == "spring"
+            else np.zeros(4)
+        )
+        compliance = structure_compliance(
+            d.ten_J.reshape(m.ntendon, m.nv),
+            m.jnt_stiffness[m.dof_jntid],
+            stiffness,
+            tw._area_m2,
+            tw._length_m,
+        )
         n_sub = max(1, math.ceil(d_temperature / step_k))
         for k in range(1, n_sub + 1):
-            sigma = self.implicit_update(strain, previous + (temperature - previous) * (k / n_sub))
+            sigma, strain = self.implicit_update(
+                strain, previous + (temperature - previous) * (k / n_sub), compliance
+            )
         self.temperature_hrnn_k = temperature.copy()
         tw.stress_pa = sigma
         self.apply_coupling()
 
-    def implicit_update(self, strain: np.ndarray, temperature_k: np.ndarray) -> np.ndarray:
+    def implicit_update(
+        self, strain: np.ndarray, temperature_k: np.ndarray, compliance: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The stress on the structure's load line, by the same Illinois steps as the Twin's."""
         hrnn = self.tw.hrnn
         c, x = hrnn.linearisation()
         sigma0 = np.maximum((strain - x) / c, 0.0)
         before = hrnn.state
-        hrnn.update(sigma0, temperature_k)
-        c, x = hrnn.linearisation()
-        sigma1 = np.maximum((strain - x) / c, 0.0)
-        bad = np.abs(sigma1 - sigma0) > 2e6
-        if not np.any(bad):
-            return sigma0
-        lo = np.where(bad, 0.0, sigma0)
-        hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
+
+        def residual(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             hrnn.set_state(before)
-            hrnn.update(mid, temperature_k)
+            hrnn.update(sigma, temperature_k)
             c, x = hrnn.linearisation()
-            high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
-            hi = np.where(bad & high, mid, hi)
-            lo = np.where(bad & ~high, mid, lo)
-        sigma = 0.5 * (lo + hi)
-        hrnn.set_state(before)
-        hrnn.update(sigma, temperature_k)
-        return sigma
+            g = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
+            return sigma - g, g
+
+        r0, g0 = residual(sigma0)
+        bad = np.abs(r0) > TOLERANCE_PA
+        if not np.any(bad):
+            return sigma0, strain
+        sigma = np.where(bad, g0, sigma0)
+        r, _ = residual(sigma)
+        low_first = r0 < 0.0
+        a, ra = np.where(low_first, sigma0, sigma), np.where(low_first, r0, r)
+        b, rb = np.where(low_first, sigma, sigma0), np.where(low_first, r, r0)
+        wrong = bad & ((ra > 0.0) | (rb < 0.0))
+        b = np.where(wrong, np.maximum(a, b), b)
+        a = np.where(wrong, 0.0, a)
+        ra = np.where(wrong, -np.inf, ra)
+        rb = np.where(wrong, np.inf, rb)
+        side = np.zeros(4)
+        for _ in range(40):
+            if np.max(np.abs(np.where(bad, r, 0.0))) <= TOLERANCE_PA:
+                break
+            secant = np.isfinite(ra) & np.isfinite(rb) & (rb > ra)
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                falsi = b - rb * (b - a) / (rb - ra)
+            sigma = np.where(bad, np.where(secant, falsi, 0.5 * (a + b)), sigma0)
+            r, _ = residual(sigma)
+            high, low = bad & (r > 0.0), bad & ~(r > 0.0)
+            ra = np.where(high & (side > 0.0), 0.5 * ra, ra)
+            rb = np.where(low & (side < 0.0), 0.5 * rb, rb)
+            b, rb = np.where(high, sigma, b), np.where(high, r, rb)
+            a, ra = np.where(low, sigma, a), np.where(low, r, ra)
+            side = np.where(high, 1.0, np.where(low, -1.0, side))
+        return sigma, strain - compliance * (sigma - sigma0)
 
     def apply_coupling(self) -> None:
         tw = self.tw

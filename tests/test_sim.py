@@ -4,6 +4,7 @@ import math
 import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from reference_models import ReferenceLoop, independent_loop, trajectory_row
@@ -11,7 +12,7 @@ from reference_models import ReferenceLoop, independent_loop, trajectory_row
 from twin.errors import InvalidInput
 from twin.params import TwinParams
 from twin.sim.catheter import Twin
-from twin.sma.coupling import install_prestrain
+from twin.sma.coupling import STRESS_TOLERANCE_PA, install_prestrain, structure_compliance
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
 from twin.sma.material import load_material
 
@@ -259,82 +260,83 @@ def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(materia
 
 # Recorded with ReferenceLoop (the loop as first written, commit 784d0ce, at the present physics
 # step and present-length strain; re-recorded 2026-12-16 for the load-line calibrated,
-# rate-independent material) on the default material, seed 0: tip [m]
+# rate-independent material and 2026-12-17 for the coupling solved on the structure's load line
+# to 0.05 MPa) on the default material, seed 0: tip [m]
 # and stresses [Pa] at t = 5, 10, 15, 20 s.
 RECORDED_PULSE = [
     (
-        0.04138189901493345,
-        -5.524789385900617e-05,
-        0.12296872125376149,
-        102070590.72839332,
-        39779879.538788565,
-        9356202.434102237,
-        9437744.352044387,
+        0.04199335203113041,
+        -5.518725003168786e-05,
+        0.12268695456581435,
+        102145084.94937615,
+        39838066.06524828,
+        9350705.483657273,
+        9432249.309302043,
     ),
     (
-        0.03299591134769823,
-        -5.596955100461949e-05,
-        0.1263657796603153,
-        48250380.33424744,
-        438177.6719132734,
-        9411063.130584208,
-        9492733.71315725,
+        0.03310529056487916,
+        -5.596078323069617e-05,
+        0.1263268183473123,
+        48293756.192032896,
+        33648.649086320496,
+        9410533.119304875,
+        9492205.540215848,
     ),
     (
-        0.048011399829960937,
-        -5.451614548140673e-05,
-        0.11961752263543805,
-        113411585.54791531,
-        40360505.28689603,
-        9299475.749979395,
-        9381039.725505022,
+        0.04852600139780971,
+        -5.445047603161681e-05,
+        0.11932693941639763,
+        113299201.42694923,
+        40412689.570494205,
+        9294459.598442547,
+        9376026.174961941,
     ),
     (
-        0.040199963762364475,
-        -5.534745504122132e-05,
-        0.12350402088362694,
-        61060234.50387512,
-        2083059.2199581538,
-        9363906.127876488,
-        9445585.70261254,
+        0.04020348395740285,
+        -5.534686945907615e-05,
+        0.12350234376486172,
+        60927055.8935672,
+        1655498.81045184,
+        9364137.418901615,
+        9445818.517028458,
     ),
 ]
 RECORDED_RANDOM = [
     (
-        0.011102130939383883,
-        -0.00460228445550842,
-        0.1312719556951877,
-        76841091.83407548,
-        61040619.79712139,
-        57709933.02633449,
-        64260095.65852601,
+        0.010892520882901999,
+        -0.004522316107342824,
+        0.13129897167992832,
+        76147660.8556649,
+        60646476.459370494,
+        57561353.0071869,
+        63997228.09105378,
     ),
     (
-        0.0012825721913176736,
-        -0.0005164631471443978,
-        0.13199047158629126,
-        90075577.8638519,
-        89121884.49760816,
-        78470780.29103625,
-        78808818.70412928,
+        0.00109917857768775,
+        -0.00044758949033815487,
+        0.1319929246907709,
+        89868316.35176684,
+        88509886.7242164,
+        78625937.22391057,
+        79048359.93791874,
     ),
     (
-        -0.0005298779578621417,
-        -0.0005236927050822878,
-        0.13199721307187476,
-        100916930.7237735,
-        101665249.31162648,
-        99658825.00984879,
-        100399067.90583342,
+        -0.0005183809494794816,
+        -0.0005231251998886195,
+        0.13199727653694937,
+        101246889.5494884,
+        101979900.38275786,
+        99134286.09641853,
+        99873735.0752562,
     ),
     (
-        -0.0005295437830576277,
-        0.0054956783736472385,
-        0.13184681757747765,
-        100913641.38971673,
-        101661898.21574904,
-        120727226.08394805,
-        113001844.0433134,
+        -0.0005181913681575236,
+        0.005450365154310554,
+        0.1318493757440806,
+        101244161.89509189,
+        101976358.58714019,
+        120661961.81387448,
+        112988564.92269118,
     ),
 ]
 
@@ -402,8 +404,8 @@ def thesis_rule_material():  # type: ignore[no-untyped-def]
     implementations needs a loop in which last-bit differences stay last-bit. Under the
     rate-independent update a neuron caught in its sigmoid's flank turns the strain-controlled
     predictor into an iteration of gain ~4 (its transformation compliance over the elastic one), so
-    rounding differences grow up to the predictor's 2 MPa tolerance (measured: 1.45 MPa, mean
-    detwinned fraction 1.2e-3, joint angles 3.5e-4 rad over these 12 s); that comparison is
+    rounding differences grow up to the coupling's 0.05 MPa tolerance (measured: 0.031 MPa, mean
+    detwinned fraction 3.4e-5, joint angles 8e-6 rad over these 12 s); that comparison is
     :func:`test_the_rate_independent_twin_stays_near_the_reference_kernels`."""
     return load_material().replace(update_rule="thesis")
 
@@ -453,8 +455,8 @@ def test_the_independent_reference_reproduces_its_recording():
 
 def test_the_rate_independent_twin_stays_near_the_reference_kernels():
     """The default material (rate-independent update) on the Twin and on the reference kernels,
-    the same 12 s: equal within the predictor tolerance's reach (see thesis_rule_material), the
-    bend within 0.4 deg (measured 0.30; the physics step's bar is 0.3 deg, docs/decisions.md)."""
+    the same 12 s: equal within the coupling tolerance's reach (see thesis_rule_material), the
+    bend within 0.03 deg (measured 0.006; the physics step's bar is 0.3 deg, docs/decisions.md)."""
     loop = independent_loop(PARAMS, seed=0)
     tw = Twin(PARAMS, seed=0)
     assert tw.hrnn.neurons.update_rule == "rate_independent"
@@ -467,9 +469,10 @@ def test_the_rate_independent_twin_stays_near_the_reference_kernels():
         [tw.model.jnt_qposadr[j] for j, n in enumerate(names) if p in n] for p in ("xz", "yz")
     ]
     bend = [np.degrees(np.stack([r["qpos_rad"][:, q].sum(1) for q in planes])) for r in (got, ref)]
-    assert np.max(np.abs(bend[0] - bend[1])) < 0.4  # measured 0.30 deg (yz, all four heated)
-    assert np.max(np.abs(got["stress_pa"] - ref["stress_pa"])) < 2.5e6
-    assert np.max(np.abs(got["mean_detwinned"] - ref["mean_detwinned"])) < 3e-3
+    # measured 0.006 deg, 0.031 MPa, 3.4e-5 (2 MPa of tolerance left 0.30 deg, 1.45 MPa, 1.2e-3)
+    assert np.max(np.abs(bend[0] - bend[1])) < 0.03
+    assert np.max(np.abs(got["stress_pa"] - ref["stress_pa"])) < 2 * STRESS_TOLERANCE_PA
+    assert np.max(np.abs(got["mean_detwinned"] - ref["mean_detwinned"])) < 3e-4
     np.testing.assert_array_equal(got["temperature_k"], ref["temperature_k"])
 
 
@@ -574,3 +577,44 @@ def test_twin_time_is_the_step_count_times_h_not_a_running_sum():
     for _ in range(50):
         tw.step(np.zeros(4))
     assert tw.time_s == 1.0 and tw.data.time == 1.0
+
+
+def test_structure_compliance_is_the_chains_settled_give_to_one_tendons_tension():
+    """:func:`structure_compliance` against MuJoCo itself: tendon 0's spring removed, a tension
+    step on its motor, the chain settled (no gravity, the other three springs in place); the
+    strain it gives way by per stress is s_0 within 2 %, and the other tendons' springs stiffen
+    it (without them it gives way more)."""
+    p = PARAMS.replace(loop={"scatter": False}, rig={"orientation": "none"})
+    tw = Twin(p, seed=0)
+    model, data = tw.model, tw.data
+    area, length = p.tendon.area_m2, p.tube.length_m
+
+    def settled_strain(tension_n: float, springs: np.ndarray) -> float:
+        d = mujoco.MjData(model)
+        mujoco.mj_copyData(d, model, data)
+        saved = model.tendon_stiffness.copy()
+        model.tendon_stiffness[:] = springs
+        d.ctrl[:] = 0.0
+        d.ctrl[0] = tension_n
+        for _ in range(2000):
+            mujoco.mj_step(model, d)
+        mujoco.mj_forward(model, d)
+        model.tendon_stiffness[:] = saved
+        return float(d.ten_length[0]) / length
+
+    jacobian = data.ten_J.reshape(model.ntendon, model.nv).copy()
+    dof_stiffness = model.jnt_stiffness[model.dof_jntid]
+    measured_s = []
+    for springs in (model.tendon_stiffness.copy(), np.zeros(4)):
+        springs[0] = 0.0
+        s = structure_compliance(jacobian, dof_stiffness, springs, area, length)[0]
+        measured_s.append(s)
+        d_sigma = 20e6
+        base = settled_strain(1.0, springs)
+        pulled = settled_strain(1.0 + d_sigma * area, springs)
+        measured = (base - pulled) / d_sigma
+        assert measured == pytest.approx(s, rel=0.02), (measured, s)
+    # the tendon's own spring is not part of its surroundings (taken out by Sherman-Morrison)
+    with_own = structure_compliance(jacobian, dof_stiffness, model.tendon_stiffness, area, length)
+    assert with_own[0] == pytest.approx(measured_s[0], rel=1e-9)
+    assert measured_s[0] < 0.5 * measured_s[1]  # the antagonist's spring stiffens the chain

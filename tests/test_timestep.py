@@ -24,6 +24,10 @@ def test_candidate_steps_keep_the_hrnn_period_and_must_divide_ts():
         p = timestep_params(PARAMS, h)
         assert p.sim.timestep_s == h and p.loop.hrnn_update_steps == every
     assert PARAMS.sim.timestep_s * PARAMS.loop.hrnn_update_steps == pytest.approx(HRNN_PERIOD_S)
+    assert timestep_params(PARAMS, 0.005, 0.01).loop.hrnn_update_steps == 2
+    assert timestep_params(PARAMS, 0.01, 0.005).loop.hrnn_update_steps == 1  # every step
+    with pytest.raises(InvalidInput, match="not a multiple"):
+        timestep_params(PARAMS, 0.0025, 0.006)
     with pytest.raises(InvalidInput, match="does not divide"):
         timestep_params(PARAMS, 0.003)
     with pytest.raises(InvalidInput, match="positive"):
@@ -42,18 +46,10 @@ def test_the_default_step_bends_like_1_ms_in_open_loop():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the 2.5 ms decision was measured on the material before issue 13's re-calibration; "
-    "on the rate-independent, load-line calibrated material 2.5 ms is 0.29 / 0.48 / 0.31 / 0.83 "
-    "deg from 1 ms (open loop, step pi, step pid-thesis, circle; bar 0.3), and two 1 ms runs "
-    "differing only in the coupling's predictor tolerance differ by 0.13 deg: the step decision "
-    "is to be redone (issue 15, docs/decisions.md 2026-12-16)",
-)
 def test_the_default_step_is_within_the_bar_of_1_ms_open_and_closed_loop():
     rows = study(PARAMS, [PARAMS.sim.timestep_s], quick=True)
     assert len(rows) == 2 and rows[0]["timestep_ms"] == 1.0
     diffs = {k: v for k, v in rows[1].items() if k.endswith("_max_difference_deg")}
     assert len(diffs) == 4 and max(diffs.values()) <= BAR_DEG, diffs
     assert all(v == 0.0 for k, v in rows[0].items() if k.endswith("_max_difference_deg"))
-    assert "| 2.5 | 2 |" in markdown_table(rows)
+    assert "| 2.5 | 2 | 5 |" in markdown_table(rows)

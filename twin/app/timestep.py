@@ -1,8 +1,8 @@
 """The physics step chosen by measurement: each candidate h against h = 1 ms, open and closed loop.
 
-``catheter-twin model timestep`` runs the same scenarios at every candidate physics step with the
-HRNN updated every 5 ms (the network's discrete update (3.12) depends on its rate, so the rate is
-held and only the physics step varies), and reports, against the h = 1 ms run:
+``catheter-twin model timestep`` runs the same scenarios at every candidate physics step h and
+HRNN period (every h x ``hrnn_update_steps``), and reports, against the h = 1 ms run with the
+HRNN every 5 ms:
 
 - open loop: 75 % duty on xz+ for 40 s, then 20 s of cooling (the thesis' bend and residual);
 - closed loop, truth sensor: the thesis step (60, 45 deg) under ``pi`` and ``pid-thesis``, and the
@@ -31,6 +31,7 @@ from twin.params import TwinParams
 __all__ = [
     "HRNN_PERIOD_S",
     "CANDIDATE_STEPS_S",
+    "CANDIDATE_HRNN_PERIODS_S",
     "BAR_DEG",
     "timestep_params",
     "study",
@@ -38,9 +39,11 @@ __all__ = [
 ]
 
 HRNN_PERIOD_S = 0.005
-"""The HRNN update period every candidate keeps [s]."""
+"""The HRNN update period of the reference (and of a candidate unless told otherwise) [s]."""
 CANDIDATE_STEPS_S = (0.001, 0.0025, 0.005, 0.01)
-"""Physics steps that divide both the HRNN period (or equal a multiple of it) and Ts = 20 ms."""
+"""Physics steps that divide Ts = 20 ms."""
+CANDIDATE_HRNN_PERIODS_S = (0.005, 0.01, 0.02)
+"""HRNN periods the decision tried with each step (a multiple of the step, dividing Ts)."""
 REFERENCE_STEP_S = 0.001
 BAR_DEG = 0.3
 """Largest distance from the h = 1 ms run allowed over every scenario (issue 15)."""
@@ -48,18 +51,26 @@ BAR_DEG = 0.3
 CLOSED_LOOP_CASES = (("step", "pi"), ("step", "pid-thesis"), ("circle", "pid"))
 
 
-def timestep_params(base: TwinParams, timestep_s: float) -> TwinParams:
-    """``base`` at physics step ``timestep_s`` with the HRNN every :data:`HRNN_PERIOD_S` (or every
+def timestep_params(
+    base: TwinParams, timestep_s: float, hrnn_period_s: float = HRNN_PERIOD_S
+) -> TwinParams:
+    """``base`` at physics step ``timestep_s`` with the HRNN every ``hrnn_period_s`` (or every
     step when the step is longer)."""
-    if not (math.isfinite(timestep_s) and timestep_s > 0):
-        raise InvalidInput(f"physics step {timestep_s!r} s: must be positive")
+    for name, value in (("physics step", timestep_s), ("HRNN period", hrnn_period_s)):
+        if not (math.isfinite(value) and value > 0):
+            raise InvalidInput(f"{name} {value!r} s: must be positive")
     period = base.loop.control_period_s
     steps = period / timestep_s
     if abs(steps - round(steps)) > 1e-9:
         raise InvalidInput(
             f"physics step {timestep_s * 1e3:g} ms does not divide Ts = {period * 1e3:g} ms"
         )
-    every = max(1, round(HRNN_PERIOD_S / timestep_s))
+    every = max(1, round(hrnn_period_s / timestep_s))
+    if hrnn_period_s > timestep_s and abs(every * timestep_s - hrnn_period_s) > 1e-12:
+        raise InvalidInput(
+            f"HRNN period {hrnn_period_s * 1e3:g} ms is not a multiple of the physics step "
+            f"{timestep_s * 1e3:g} ms"
+        )
     return base.replace(sim={"timestep_s": timestep_s}, loop={"hrnn_update_steps": every})
 
 
@@ -114,18 +125,28 @@ def study(
     base: TwinParams,
     steps_s: Sequence[float] = CANDIDATE_STEPS_S,
     *,
+    hrnn_periods_s: Sequence[float] = (HRNN_PERIOD_S,),
     quick: bool = False,
 ) -> list[dict[str, Any]]:
-    """One row per physics step (the first row is the h = 1 ms reference, run first)."""
+    """One row per physics step and HRNN period (each period at least the step and a multiple
+    of it); the first row is the reference, h = 1 ms with the HRNN every 5 ms, run first."""
     seconds = 20.0 if quick else 60.0
-    steps = [REFERENCE_STEP_S] + [h for h in steps_s if abs(h - REFERENCE_STEP_S) > 1e-12]
+    candidates = [(REFERENCE_STEP_S, HRNN_PERIOD_S)] + [
+        (h, max(p, h))
+        for h in steps_s
+        for p in hrnn_periods_s
+        if (p <= h or abs(p / h - round(p / h)) < 1e-9)
+        and (abs(h - REFERENCE_STEP_S) > 1e-12 or abs(p - HRNN_PERIOD_S) > 1e-12)
+    ]
+    candidates = list(dict.fromkeys(candidates))  # a step longer than several periods: once
     reference: dict[str, np.ndarray] = {}
     rows = []
-    for h in steps:
-        params = timestep_params(base, h)
+    for h, hrnn_period in candidates:
+        params = timestep_params(base, h, hrnn_period)
         row: dict[str, Any] = {
             "timestep_ms": h * 1e3,
             "hrnn_update_steps": params.loop.hrnn_update_steps,
+            "hrnn_period_ms": h * params.loop.hrnn_update_steps * 1e3,
         }
         bend, rtf = _open_loop(params, seconds)
         reference.setdefault("open", bend)
@@ -150,14 +171,14 @@ def study(
 def markdown_table(rows: Sequence[dict[str, Any]]) -> str:
     """The decision's table: per step, each scenario's largest difference and the speed."""
     cases = ["open_loop"] + [f"{s}_{c}" for s, c in CLOSED_LOOP_CASES]
-    head = "| h [ms] | HRNN every | " + " | ".join(f"{c} [deg]" for c in cases)
+    head = "| h [ms] | HRNN every | HRNN period [ms] | " + " | ".join(f"{c} [deg]" for c in cases)
     head += " | open-loop RTF | step_pi RTF | within the bar |"
-    lines = [head, "|" + "---|" * (len(cases) + 5)]
+    lines = [head, "|" + "---|" * (len(cases) + 6)]
     for row in rows:
         diffs = [row[f"{c}_max_difference_deg"] for c in cases]
         ok = "yes" if max(diffs) <= BAR_DEG else "no"
         lines.append(
-            f"| {row['timestep_ms']:g} | {row['hrnn_update_steps']} | "
+            f"| {row['timestep_ms']:g} | {row['hrnn_update_steps']} | {row['hrnn_period_ms']:g} | "
             + " | ".join(f"{d:.3f}" for d in diffs)
             + f" | {row['open_loop_real_time_factor']:.1f} | {row['step_pi_real_time_factor']:.1f}"
             + f" | {ok} |"

@@ -9,6 +9,8 @@ Each HRNN update (every ``loop.hrnn_update_steps`` physics steps):
 3. the stress follows from the series HRNN's linearisation eps = C sigma + X (3.19, 3.23) at that
    strain, sigma = max(0, (eps - X) / C), and the HRNN advances with (sigma, T), in temperature
    sub-steps of at most ``loop.max_temperature_step_k`` (equations.md 2: larger steps chatter);
+   each sub-step's stress is solved on the load line of the structure (the chain and the other
+   tendons' springs, :func:`twin.sma.coupling.structure_compliance`) to 0.05 MPa;
 4. the force enters MuJoCo as the tendon's own spring from the new linearisation (the 3.42 idea):
    stiffness k = A / (C L) and a deadband spring length [0, l_straight - L (eps_p - X)], so
    the tension is k (l - l_rest) when the wire is taut and zero when slack. MuJoCo re-evaluates the
@@ -47,6 +49,7 @@ from twin.sma.coupling import (
     ImplicitSeriesUpdate,
     install_prestrain,
     scattered_neurons,
+    structure_compliance,
 )
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
 from twin.thermal.twolag import TwoLagThermal
@@ -57,6 +60,10 @@ MAX_CURRENT_A = 0.4
 """Largest constant current accepted [A] (the thesis drives 0.20-0.32 A)."""
 SUBNORMAL_FLOOR = 1e-200
 """Joint speeds below this are zeroed after each step (see ``flush_subnormal_velocities``)."""
+RATE_INDEPENDENT_HOLD_K = 1e-5
+"""Temperature change below which a rate-independent network with an unchanged stress is held [K]."""
+THESIS_RULE_HOLD_PA = 2e6
+"""Stress change below which a (3.12) network is held, with its temperature within a sub-step [Pa]."""
 
 
 @dataclass(frozen=True)
@@ -121,6 +128,7 @@ class Twin:
         self._qvel = self.data.qvel
         self._warnings = self.data.warning.number
         self._stiffness = self.model.tendon_stiffness
+        self._dof_stiffness = self.model.jnt_stiffness[self.model.dof_jntid].copy()
         self._lengthspring = self.model.tendon_lengthspring
         self._rest_length = self._lengthspring[:, 1]
         mujoco.mj_forward(self.model, self.data)
@@ -137,6 +145,16 @@ class Twin:
         neurons, self.prestrain = scattered_neurons(self.base_neurons, self.params, rng)
         self.hrnn = ThreePhaseHRNN(neurons, "series")
         self._implicit = ImplicitSeriesUpdate(self.hrnn)
+        # (3.12) moves a sigmoid neuron on at an unchanged input, so that network is held until
+        # its input moved by a sub-step or 2 MPa (fewer updates, less drift); the
+        # rate-independent update at an unchanged input is the identity, so it is held only
+        # while the input is unchanged (a 0.05 K dead band made the closed loop jump:
+        # docs/decisions.md 2026-12-17)
+        self._hold_k, self._hold_pa = (
+            (RATE_INDEPENDENT_HOLD_K, STRESS_TOLERANCE_PA)
+            if neurons.update_rule == "rate_independent"
+            else (self.params.loop.max_temperature_step_k, THESIS_RULE_HOLD_PA)
+        )
         self.thermal.reset()
         mujoco.mj_resetData(self.model, self.data)
         ambient = np.full(len(TENDON_NAMES), self.params.thermal.ambient_temperature_k)
@@ -229,8 +247,8 @@ class Twin:
         d_temperature = max(map(abs, d_temp.tolist()))
         c, x = self._implicit.lin
         sigma = np.maximum((strain - x) / c, 0.0)
-        if d_temperature < step_k and (
-            max(map(abs, (sigma - self.stress_pa).tolist())) < STRESS_TOLERANCE_PA
+        if d_temperature < self._hold_k and (
+            max(map(abs, (sigma - self.stress_pa).tolist())) < self._hold_pa
         ):
             # Inputs unchanged: hold the network. Updating the sigmoid neurons again at the same
             # input moves their state on (3.12 is a relay only in the limit chi -> inf), so the
@@ -240,9 +258,17 @@ class Twin:
             return
         n_sub = max(1, math.ceil(d_temperature / step_k))
         predictor = sigma
+        compliance = structure_compliance(
+            self._ten_jacobian,
+            self._dof_stiffness,
+            np.where(sigma > 0.0, self._stiffness, 0.0) if self._spring else np.zeros(4),
+            self._area_m2,
+            self._length_m,
+        )
+        eps = strain
         for k in range(1, n_sub + 1):
             t = previous + d_temp * (k / n_sub)
-            sigma, predictor = self._implicit.update(strain, t[:, None], predictor)
+            sigma, predictor, eps = self._implicit.update(eps, t[:, None], predictor, compliance)
         self._temperature_hrnn_k = temperature
         self.stress_pa = sigma
         c, x = self._implicit.lin

@@ -7,9 +7,12 @@ series HRNN tendon (thesis 3.19, 3.23) to a strain-controlled wire, as public AP
   manufacturing scatter;
 * :func:`install_prestrain`: the wires installed as on the rig (loaded from twinned martensite to
   their pre-strain and pre-tension);
+* :func:`structure_compliance`: how far a tendon's strain gives way to its own stress through the
+  chain and the other tendons;
 * :class:`ImplicitSeriesUpdate`: one HRNN update whose stress is consistent with the strain it
-  produces (predictor, then bisection where the wire is nearly strain-controlled: equations.md 2,
-  the explicit sigma(k-1) loop chatters between martensite and austenite there). It keeps the
+  produces on the structure's load line (predictor, then a bracketed regula falsi where the
+  predictor misses: equations.md 2, the explicit sigma(k-1) loop chatters between martensite and
+  austenite there). It keeps the
   network's linearisation ``eps = C sigma + X`` (3.19, 3.23) from the update that produced it, so the
   loop's hold check, its stress predictor and the tendon springs (the 3.42 idea) reuse it.
 """
@@ -26,14 +29,50 @@ __all__ = [
     "ImplicitSeriesUpdate",
     "install_prestrain",
     "scattered_neurons",
+    "CORRECTOR_ITERATIONS",
     "STRESS_TOLERANCE_PA",
-    "BISECTION_STEPS",
+    "structure_compliance",
 ]
 
-STRESS_TOLERANCE_PA = 2e6
-"""Predictor-corrector mismatch above which the HRNN update is solved implicitly [Pa]."""
-BISECTION_STEPS = 40
-"""Bisection steps of the implicit HRNN update."""
+STRESS_TOLERANCE_PA = 0.05e6
+"""Stress consistency of the coupling [Pa]: the loop holds the network while the predicted stress
+stays within it, and the implicit update solves sigma = g(sigma) to it (docs/decisions.md
+2026-12-17: 2 MPa left the loop 1.9-2.5 deg from its converged solution)."""
+CORRECTOR_ITERATIONS = 40
+"""Most evaluations of the implicit solve (bracketed regula falsi, Illinois variant)."""
+
+
+def structure_compliance(
+    tendon_jacobian: np.ndarray,
+    dof_stiffness: np.ndarray,
+    tendon_stiffness_n_m: np.ndarray,
+    area_m2: float,
+    length_m: float,
+) -> np.ndarray:
+    """Quasi-static tendon strain per unit of its own stress, through the chain [1/Pa].
+
+    A tension change dF on tendon i bends the chain (joint stiffness D) against the springs of
+    the other tendons (stiffness k_j, zero when slack): d eps_i = -s_i d sigma_i with
+    s_i = (A / L) J_i (D + sum_{j != i} k_j J_j^T J_j)^-1 J_i^T. Computed with Woodbury from
+    P = J D^-1 J^T (4 x 4): M = J (D + J^T K J)^-1 J^T = P - P K^1/2 (I + K^1/2 P K^1/2)^-1
+    K^1/2 P, then tendon i's own spring taken out by Sherman-Morrison, m_ii / (1 - k_i m_ii).
+    (The thesis' pair equilibrium 2.40-2.42 is the one-plane, straight-chain case.)
+
+    Args:
+        tendon_jacobian: d l / d q, shape (4, nv) [m/rad].
+        dof_stiffness: Joint stiffness per degree of freedom (nv,) [N m/rad].
+        tendon_stiffness_n_m: The tendons' spring stiffness (4,), zero for a slack wire [N/m].
+        area_m2: Wire cross-section [m^2].
+        length_m: Wire (tube) length [m].
+    """
+    j = tendon_jacobian
+    p = (j / dof_stiffness) @ j.T
+    k = np.asarray(tendon_stiffness_n_m, dtype=float)
+    kh = np.sqrt(k)
+    pk = p * kh
+    inner = np.eye(len(k)) + kh[:, None] * pk
+    m = np.diag(p - pk @ np.linalg.solve(inner, pk.T))
+    return m / (1.0 - k * m) * (area_m2 / length_m)
 
 
 def scattered_neurons(
@@ -110,25 +149,42 @@ class ImplicitSeriesUpdate:
         return self.lin
 
     def update(
-        self, strain: np.ndarray, temperature_k: np.ndarray, sigma0: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self,
+        strain: np.ndarray,
+        temperature_k: np.ndarray,
+        sigma0: np.ndarray,
+        compliance: np.ndarray | float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One HRNN update whose stress is consistent with the strain it produces.
 
-        Predictor: ``sigma0``, the stress of the present linearisation ``lin``. If the updated
-        network gives a stress more than ``STRESS_TOLERANCE_PA`` away (the wire is nearly
-        strain-controlled, e.g. all four tendons heated against the axially rigid tube), the
-        explicit sigma(k-1) loop would chatter between martensite and austenite (equations.md 2);
-        the update is then redone from the same state with the stress found by bisection on
-        r(sigma) = sigma - (eps - X(sigma)) / C(sigma), which increases with sigma.
+        The wire sits in a structure: a stress change d sigma moves its strain by -s d sigma
+        (``compliance`` s, :func:`structure_compliance`; 0 holds the strain). The update solves
+        sigma = g(sigma) = max(0, (eps - s (sigma - sigma0) - X(sigma)) / C(sigma)), the network
+        advanced at sigma from the present state (3.12/3.17, 3.19, 3.23), i.e. the quasi-static
+        point of the structure's load line at the new temperature (the thesis' PCB scheme,
+        equations.md 2). Holding the strain instead, a heated wire's stress rises along the
+        wire's own stiffness and the structure takes several updates to relax: the loop then lags
+        by a few HRNN periods (docs/decisions.md 2026-12-17).
+
+        Predictor: ``sigma0``, the stress of the present linearisation at ``strain``. If
+        |sigma0 - g(sigma0)| <= ``STRESS_TOLERANCE_PA`` it is used. Otherwise (the wire nearly
+        strain-controlled, a neuron in its sigmoid's flank) the explicit sigma(k-1) loop would
+        chatter (equations.md 2) and the rate-independent update keep the overshoot, so the
+        update is redone from the same state at the root of r = sigma - g(sigma). r increases
+        with sigma (more stress detwins more: X and C grow), so sigma0 and g(sigma0) bracket the
+        root; the Illinois variant of regula falsi closes the bracket until |r| <= the tolerance
+        (two or three evaluations, typically).
 
         Args:
-            strain: Tendon strains (4,).
+            strain: Tendon strains (4,) at the present positions.
             temperature_k: Temperatures, shape (4, 1) (the neuron axis added).
             sigma0: The predictor (4,).
+            compliance: s per tendon [1/Pa], or 0.
 
         Returns:
-            The stress used and the predictor of the next update, max(0, (eps - X) / C) at the
-            new state (whose linearisation is left in ``lin``).
+            The stress used, the predictor of the next update (g at the new state, whose
+            linearisation is left in ``lin``) and the strain the structure settles to,
+            eps - s (sigma - sigma0), the next sub-step's ``strain``.
         """
         hrnn = self.hrnn
         phases, before = hrnn.phase_view(), self._before
@@ -136,22 +192,46 @@ class ImplicitSeriesUpdate:
         hrnn.advance_unchecked(sigma0[:, None], temperature_k)
         self.lin = c, x = hrnn.linearisation_unchecked()
         sigma1 = np.maximum((strain - x) / c, 0.0)
-        if not max(map(abs, (sigma1 - sigma0).tolist())) > STRESS_TOLERANCE_PA:
-            return sigma0, sigma1
+        r0 = sigma0 - sigma1
+        if not max(map(abs, r0.tolist())) > STRESS_TOLERANCE_PA:
+            return sigma0, sigma1, strain
         # the series update leaves sigma_neuron_pa alone: restoring f_M+ and f_A restores it all
-        bad = np.abs(sigma1 - sigma0) > STRESS_TOLERANCE_PA
-        lo = np.where(bad, 0.0, sigma0)
-        hi = np.where(bad, np.maximum(sigma0, sigma1), sigma0)
-        for _ in range(BISECTION_STEPS):
-            mid = 0.5 * (lo + hi)
+        bad = np.abs(r0) > STRESS_TOLERANCE_PA
+
+        def residual(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             np.copyto(phases, before)
-            hrnn.advance_unchecked(mid[:, None], temperature_k)
-            c, x = hrnn.linearisation_unchecked()
-            high = mid - np.maximum((strain - x) / c, 0.0) > 0.0
-            hi = np.where(bad & high, mid, hi)
-            lo = np.where(bad & ~high, mid, lo)
-        sigma = 0.5 * (lo + hi)
-        np.copyto(phases, before)
-        hrnn.advance_unchecked(sigma[:, None], temperature_k)
-        self.lin = c, x = hrnn.linearisation_unchecked()
-        return sigma, np.maximum((strain - x) / c, 0.0)
+            hrnn.advance_unchecked(sigma[:, None], temperature_k)
+            self.lin = c, x = hrnn.linearisation_unchecked()
+            g = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
+            return sigma - g, g
+
+        sigma = np.where(bad, sigma1, sigma0)
+        r, g = residual(sigma)
+        # the bracket [a, b] with r(a) <= 0 <= r(b) (r(sigma0) = r0 is known)
+        low_first = r0 < 0.0
+        a, ra = np.where(low_first, sigma0, sigma), np.where(low_first, r0, r)
+        b, rb = np.where(low_first, sigma, sigma0), np.where(low_first, r, r0)
+        wrong = bad & ((ra > 0.0) | (rb < 0.0))
+        if wrong.any():  # not monotone here (a clamp's kink): bisect on [0, the larger end]
+            b = np.where(wrong, np.maximum(a, b), b)
+            a = np.where(wrong, 0.0, a)
+            ra = np.where(wrong, -np.inf, ra)
+            rb = np.where(wrong, np.inf, rb)
+        side = np.zeros_like(sigma)
+        for _ in range(CORRECTOR_ITERATIONS):
+            if not max(map(abs, np.where(bad, r, 0.0).tolist())) > STRESS_TOLERANCE_PA:
+                break
+            secant = np.isfinite(ra) & np.isfinite(rb) & (rb > ra)
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                falsi = b - rb * (b - a) / (rb - ra)
+            sigma = np.where(bad, np.where(secant, falsi, 0.5 * (a + b)), sigma0)
+            r, g = residual(sigma)
+            high = bad & (r > 0.0)
+            low = bad & ~high
+            # Illinois: halve the residual of the end kept twice in a row
+            ra = np.where(high & (side > 0.0), 0.5 * ra, ra)
+            rb = np.where(low & (side < 0.0), 0.5 * rb, rb)
+            b, rb = np.where(high, sigma, b), np.where(high, r, rb)
+            a, ra = np.where(low, sigma, a), np.where(low, r, ra)
+            side = np.where(high, 1.0, np.where(low, -1.0, side))
+        return sigma, g, strain - compliance * (sigma - sigma0)

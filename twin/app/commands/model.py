@@ -11,7 +11,13 @@ from pathlib import Path
 
 import mujoco
 
-from twin.app.timestep import CANDIDATE_STEPS_S, markdown_table, study, timestep_params
+from twin.app.timestep import (
+    CANDIDATE_STEPS_S,
+    HRNN_PERIOD_S,
+    markdown_table,
+    study,
+    timestep_params,
+)
 from twin.errors import InvalidInput, PhysicsError
 from twin.model.builder import MODEL_DIR, compile_scene, write_model_files
 from twin.model.physics import step
@@ -83,10 +89,11 @@ def _check(args: argparse.Namespace) -> int:
 
 def _timestep(args: argparse.Namespace) -> int:
     steps = [v / 1e3 for v in args.steps_ms]
+    periods = [v / 1e3 for v in args.hrnn_ms]
     params = load_params(args.params)
     for h in steps:
         timestep_params(params, h)  # refuse a step that does not divide Ts before any run
-    rows = study(params, steps, quick=args.quick)
+    rows = study(params, steps, hrnn_periods_s=periods, quick=args.quick)
     if args.json:
         print(json.dumps(rows))
     else:
@@ -123,6 +130,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         nargs="+",
         default=[1e3 * h for h in CANDIDATE_STEPS_S],
         help="candidate physics steps [ms]; each must divide Ts",
+    )
+    t.add_argument(
+        "--hrnn-ms",
+        type=float,
+        nargs="+",
+        default=[1e3 * HRNN_PERIOD_S],
+        help="HRNN update periods [ms] tried with each step (multiples of it; default 5)",
     )
     t.add_argument("--quick", action="store_true", help="20 s runs instead of 60 s")
     t.add_argument("--params", default=None, help="parameter TOML (default: the packaged one)")
