@@ -254,20 +254,11 @@ def test_camera_step_bars_hold_on_unseen_seeds_with_and_without_webcam_realism(
     assert summary["measurement_invalid_fraction"] == 0.0
 
 
-RETUNE_PENDING = pytest.mark.xfail(
-    strict=True,
-    reason="the PI gains were tuned on the plant before issue 13's re-calibration (its step "
-    "rises in 1.9 s instead of 3.5 s); on seed 2 with clean views the circle's RMS theta error "
-    "is 1.06 deg (bar 1.0; with realism it passes); retune with catheter-twin tune "
-    "(docs/decisions.md 2026-12-16)",
-)
-
-
 @pytest.mark.slow
 @pytest.mark.render
 @pytest.mark.parametrize(
     ("realism", "seed"),  # the tuning saw seed 0 only
-    [(False, 1), pytest.param(False, 2, marks=RETUNE_PENDING), (True, 1), (True, 2)],
+    [(False, 1), (False, 2), (True, 1), (True, 2)],
     ids=["False-1", "False-2", "True-1", "True-2"],
 )
 def test_camera_circle_bars_hold_on_unseen_seeds_with_and_without_webcam_realism(
