@@ -31,7 +31,6 @@ from twin.params import TwinParams
 __all__ = [
     "HRNN_PERIOD_S",
     "CANDIDATE_STEPS_S",
-    "CANDIDATE_HRNN_PERIODS_S",
     "BAR_DEG",
     "timestep_params",
     "study",
@@ -42,8 +41,6 @@ HRNN_PERIOD_S = 0.005
 """The HRNN update period of the reference (and of a candidate unless told otherwise) [s]."""
 CANDIDATE_STEPS_S = (0.001, 0.0025, 0.005, 0.01)
 """Physics steps that divide Ts = 20 ms."""
-CANDIDATE_HRNN_PERIODS_S = (0.005, 0.01, 0.02)
-"""HRNN periods the decision tried with each step (a multiple of the step, dividing Ts)."""
 REFERENCE_STEP_S = 0.001
 BAR_DEG = 0.3
 """Largest distance from the h = 1 ms run allowed over every scenario (issue 15)."""
