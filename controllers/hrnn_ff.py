@@ -310,6 +310,8 @@ class HrnnFeedForwardController:
         if not measurement.valid:  # no residual to correct: the feed-forward alone
             self.flags |= int(ControllerFlag.HOLD_INVALID)
             return np.concatenate(duties)
+        for k, plane in enumerate(self.planes):  # T-hat follows the duty applied, not the ff's
+            plane.duty = np.asarray(out[2 * k : 2 * k + 2], dtype=float).copy()
         return out
 
     @property

@@ -21,12 +21,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, minimize
 
-from controllers.decoupling import planes_to_duty
+from controllers.decoupling import planes_to_duty, split_pair
 from controllers.pid import DEFAULT_TS_S, PidGains, PlanePid
 from twin.errors import InvalidInput, InvalidParameter
 from twin.kinematics import plane_angles
@@ -53,6 +54,8 @@ __all__ = [
     "TuningResult",
     "tune",
     "thermal_surrogate_plant",
+    "PlaneFeedForwardLike",
+    "feedforward_in_the_loop",
 ]
 
 PlaneStep = Callable[[float], float]
@@ -646,3 +649,53 @@ def thermal_surrogate_plant(
         return step
 
     return factory
+
+
+class PlaneFeedForwardLike(Protocol):
+    """One plane's feed-forward (``controllers.hrnn_ff.PlaneFeedForward``): reference in, the
+    pair's duties out, with its thermal estimate stepped on ``duty`` (the duties applied)."""
+
+    duty: NDArray[np.float64]
+
+    def reset(self) -> None: ...
+
+    def update(self, t_s: float, theta_ref_rad: float) -> NDArray[np.float64]: ...
+
+
+def feedforward_in_the_loop(
+    plant_factory: PlantFactory,
+    feedforward: PlaneFeedForwardLike,
+    ts_s: float = DEFAULT_TS_S,
+) -> tuple[PlantFactory, Callable[[float], float]]:
+    """The plant and the :class:`PlanePid` ``feedforward`` that tune the residual PI of
+    ``hrnn-ff+pi`` (section 4.3 plus feedback) with the feed-forward in the loop.
+
+    The feed-forward's command enters the PI as its ``feedforward`` term, so saturation and the
+    anti-windup see the sum, exactly as in ``controllers.hrnn_ff.HrnnFeedForwardController``; the
+    feed-forward's thermal estimate is stepped on the duties the sum applies. Each fresh plant
+    resets the feed-forward, so every experiment of the tuning starts both from rest.
+
+    Returns:
+        (plant factory, ``feedforward(r)`` for :class:`PlanePid`): the PI's ``update`` calls the
+        feed-forward once per period at the plant's own clock.
+    """
+    periods = [0]
+
+    def factory() -> PlaneStep:
+        feedforward.reset()
+        periods[0] = 0
+        step = plant_factory()
+
+        def plant_step(u: float) -> float:
+            plus, minus = split_pair(u)
+            feedforward.duty = np.clip(np.array([float(plus), float(minus)]), 0.0, 1.0)
+            periods[0] += 1
+            return step(u)
+
+        return plant_step
+
+    def command(r: float) -> float:
+        d = feedforward.update(periods[0] * ts_s, r)
+        return float(d[0] - d[1])
+
+    return factory, command

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from controllers.hrnn_ff import FeedForwardSettings, HrnnFeedForwardController, PlaneFeedForward
+from controllers.pid import PidGains
 from controllers.registry import make_controller
 from twin.app.cli import main
 from twin.errors import InvalidParameter
@@ -212,3 +213,77 @@ def test_camera_planar_step_feed_forward_plus_pi_does_not_overshoot(camera_plana
 def test_camera_planar_step_feed_forward_keeps_xz_plus_cooler_than_the_pid(camera_planar_steps):
     ff, pid = camera_planar_steps["hrnn-ff"], camera_planar_steps["pid-thesis"]
     assert ff["max_temperature_c"]["xz+"] < pid["max_temperature_c"]["xz+"]
+
+
+def _model_plane_plant(model: PairModel):  # type: ignore[no-untyped-def]
+    """A plane plant for controllers.tuning: the model itself heated through 2.22."""
+    from controllers.decoupling import split_pair
+
+    ambient = PARAMS.thermal.ambient_temperature_k
+
+    def factory():  # type: ignore[no-untyped-def]
+        plant = model.stepper()
+        plant.install(ambient, ambient)
+        thermal = TwoLagThermal(PARAMS.thermal, 2)
+
+        def step(u: float) -> float:
+            plus, minus = split_pair(u)
+            thermal.step_duty(np.clip([float(plus), float(minus)], 0.0, 1.0), TS)
+            plant.advance(*(float(v) for v in thermal.temperature_k))
+            return float(plant.theta_rad)
+
+        return step
+
+    return factory
+
+
+def test_the_tuning_loop_is_the_deployed_hrnn_ff_plus_pi(wire_model):
+    """controllers.tuning.feedforward_in_the_loop runs the residual PI exactly as the deployed
+    hrnn-ff+pi does (the feed-forward inside the PI's saturation, T-hat on the applied duty), so
+    gains tuned with it mean the same in the controller: same plant, same trajectory, bit for
+    bit."""
+    from controllers.pid import PidGains
+    from controllers.tuning import feedforward_in_the_loop, simulate_step
+
+    gains = PidGains(kp=20.0, ki=5.0)
+    reference = math.radians(40.0)
+    plant = _model_plane_plant(wire_model)
+    factory, command = feedforward_in_the_loop(
+        plant, PlaneFeedForward(wire_model, PARAMS.thermal), TS
+    )
+    tuned = simulate_step(factory, gains, reference, duration_s=12.0, ts_s=TS, feedforward=command)
+
+    models = {p: PairModel(p, wire_model.neurons, wire_model.geometry) for p in ("xz", "yz")}
+    ctrl = HrnnFeedForwardController(models, PARAMS.thermal, residual_gains=gains)
+    step = plant()
+    y = step(0.0)
+    ys, us = [], []
+    for k in range(len(tuned.t_s)):
+        ys.append(y)
+        m = TipMeasurement(k * TS, True, theta_rad=abs(y), phi_rad=math.copysign(math.pi / 2, y))
+        duty = ctrl.update(k * TS, m, Reference(reference, math.pi / 2))
+        assert max(duty[2], duty[3]) < 1e-12  # the yz plane rests (cos(pi/2) is 6e-17)
+        us.append(duty[0] - duty[1])
+        y = step(float(duty[0] - duty[1]))
+    np.testing.assert_allclose(ys, tuned.y, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(us, tuned.u, rtol=0, atol=1e-12)
+    assert tuned.y.max() > 0.9 * reference  # it did move the model
+
+
+def test_hrnn_ff_plus_pi_heats_its_estimate_with_the_duty_it_applies(wire_model):
+    """T-hat of Fig 4.4 integrates the duty written to the wire: with the PI adding to the
+    feed-forward, that is the sum, not the feed-forward's own command."""
+    models = {p: PairModel(p, wire_model.neurons, wire_model.geometry) for p in ("xz", "yz")}
+    ctrl = HrnnFeedForwardController(models, PARAMS.thermal, residual_gains=PidGains(30.0, 0.0))
+    alone = HrnnFeedForwardController(models, PARAMS.thermal)
+    ref = Reference(math.radians(40.0), math.pi / 2)
+    applied = []
+    for k in range(30):
+        m = TipMeasurement(k * TS, True, theta_rad=0.0, phi_rad=0.0)
+        applied.append(ctrl.update(k * TS, m, ref))
+        alone.update(k * TS, m, ref)
+    expected = TwoLagThermal(PARAMS.thermal, 4)
+    for u in applied[:-1]:
+        expected.step_duty(u, TS)
+    np.testing.assert_allclose(ctrl.planes[0].thermal.temperature_k, expected.temperature_k[:2])
+    assert ctrl.planes[0].thermal.temperature_k[0] > alone.planes[0].thermal.temperature_k[0]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from twin.errors import InvalidInput
@@ -29,7 +30,11 @@ __all__ = [
     "DEFAULT_CIRCLE_WEIGHT",
     "DEFAULT_CIRCLE_PERIOD_S",
     "DEFAULT_CHATTER_WEIGHT",
+    "TUNABLE_KINDS",
 ]
+
+TUNABLE_KINDS = ("pi", "pid", "hrnn-ff+pi")
+"""What :func:`tune_on_twin` tunes: the PI, the PID, and the residual PI of ``hrnn-ff+pi``."""
 
 DEFAULT_REFERENCE_DEG = 45.0
 """Plane step of the tuning cost: the circle's plane amplitude (and ~ the step's 42.4 deg)."""
@@ -92,11 +97,17 @@ def tune_on_twin(
     circle_weight: float = DEFAULT_CIRCLE_WEIGHT,
     circle_period_s: float = DEFAULT_CIRCLE_PERIOD_S,
     log: Callable[[Any, float], None] | None = None,
+    hrnn_models: Path | None = None,
 ) -> Any:
     """:func:`controllers.tuning.tune` on one plane of the twin; returns its ``TuningResult``.
 
+    ``kind="hrnn-ff+pi"`` tunes the residual PI of the HRNN feed-forward controller with the
+    plane's feed-forward in the loop (:func:`controllers.tuning.feedforward_in_the_loop`, the
+    identified models of ``hrnn_models``, default the packaged ones), from the twin-tuned PI
+    (``initial_rule="surrogate"``).
+
     Args:
-        kind: "pi" or "pid".
+        kind: "pi", "pid" or "hrnn-ff+pi".
         params: twin parameters (default: the model's file, scatter on).
         plane: "xz" or "yz".
         seed: scatter seed of the twin.
@@ -114,13 +125,28 @@ def tune_on_twin(
         circle_period_s: its period [s] (the thesis circle: 360 deg at 4.3 deg/s, 83.7 s).
         log: called with (gains, cost) after every evaluation.
     """
-    from controllers.pid import SURROGATE_GAINS
+    from controllers.pid import SURROGATE_GAINS, TWIN_TUNED_GAINS
     from controllers.tuning import TrackingTask, TuningCost, plane_plant, sine_reference, tune
 
+    if kind not in TUNABLE_KINDS:
+        raise InvalidInput(f"kind {kind!r}; expected one of {', '.join(TUNABLE_KINDS)}")
     if camera_rate_hz is not None and not (math.isfinite(camera_rate_hz) and camera_rate_hz > 0):
         raise InvalidInput(f"camera rate {camera_rate_hz!r} Hz: must be > 0 (or None)")
     p = params or load_params()
     plant = plane_plant(twin_duty_plant(p, seed), plane)
+    options: dict[str, Any] = {}
+    start = SURROGATE_GAINS.get(kind)
+    if kind == "hrnn-ff+pi":
+        from controllers.hrnn_ff import PlaneFeedForward
+        from controllers.tuning import feedforward_in_the_loop
+        from twin.app.plane_models import load_plane_models
+
+        models = load_plane_models(p, hrnn_models)
+        feedforward = PlaneFeedForward(models[plane], p.thermal)
+        plant, options["feedforward"] = feedforward_in_the_loop(
+            plant, feedforward, p.loop.control_period_s
+        )
+        start = TWIN_TUNED_GAINS["pi"]
     amplitude = math.radians(reference_deg)
     tracking = (
         TrackingTask(
@@ -134,7 +160,7 @@ def tune_on_twin(
     )
     return tune(
         plant,
-        kind,
+        "pi" if kind == "hrnn-ff+pi" else kind,
         step_command=step_command,
         reference_rad=math.radians(reference_deg),
         identify_s=identify_s,
@@ -142,10 +168,11 @@ def tune_on_twin(
         max_evaluations=max_evaluations,
         cost=TuningCost(chatter_weight=chatter_weight),
         initial_rule="imc" if initial_rule == "surrogate" else initial_rule,
-        initial_gains=SURROGATE_GAINS[kind] if initial_rule == "surrogate" else None,
+        initial_gains=start if initial_rule == "surrogate" else None,
         closed_loop_time_s=closed_loop_time_s,
         tracking=tracking,
         ts_s=p.loop.control_period_s,
         sample_period_s=None if camera_rate_hz is None else 1.0 / camera_rate_hz,
         log=log,
+        **options,
     )

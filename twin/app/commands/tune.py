@@ -14,11 +14,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from twin.app.compose import HRNN_MODELS_HELP
 from twin.app.tuning import (
     DEFAULT_CHATTER_WEIGHT,
     DEFAULT_CIRCLE_WEIGHT,
     DEFAULT_LAMBDA_S,
     DEFAULT_REFERENCE_DEG,
+    TUNABLE_KINDS,
     tune_on_twin,
 )
 from twin.errors import InvalidInput
@@ -76,6 +78,8 @@ def _tune(args: argparse.Namespace) -> int:
             raise InvalidInput(f"--{name} {value!r} s: must be a positive number of seconds")
     if args.max_evaluations < 1:
         raise InvalidInput(f"--max-evaluations {args.max_evaluations}: must be >= 1")
+    if args.hrnn_models is not None and args.kind != "hrnn-ff+pi":
+        raise InvalidInput("--hrnn-models goes with --kind hrnn-ff+pi")
     params = load_params(args.params)
     kinds = ("pi", "pid") if args.kind == "both" else (args.kind,)
     results = []
@@ -105,6 +109,7 @@ def _tune(args: argparse.Namespace) -> int:
             chatter_weight=args.chatter_weight,
             circle_weight=args.circle_weight,
             log=log,
+            hrnn_models=None if args.hrnn_models is None else Path(args.hrnn_models),
         )
         results.append(_result_dict(kind, res, args, time.perf_counter() - t0))
         g = res.gains
@@ -126,8 +131,13 @@ def _tune(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("tune", help="tune the PI / PID gains on one plane of the twin")
     p.add_argument(
-        "--kind", choices=("pi", "pid", "both"), default="both", help="controller form(s) to tune"
+        "--kind",
+        choices=(*TUNABLE_KINDS, "both"),
+        default="both",
+        help="controller form(s) to tune (both: pi and pid; hrnn-ff+pi: the residual PI of the "
+        "HRNN feed-forward controller, with the feed-forward in the loop)",
     )
+    p.add_argument("--hrnn-models", default=None, metavar="DIR", help=HRNN_MODELS_HELP)
     p.add_argument(
         "--plane", choices=("xz", "yz"), default="xz", help="plane to identify and tune on"
     )
