@@ -21,9 +21,12 @@ finishes, then a new job starts from the then-present state, so T_ff is refreshe
 The look-ahead time per increment (``search_dt_s``) paces the passive tendon's cooling profile:
 ``horizon_s / search_dt_s`` increments span the thesis' 100 s horizon.
 
-``hrnn-ff+pi`` adds the twin-tuned PI on the measured residual (a model never equals the plant):
-the HRNN command enters each plane's PI as its feed-forward term, so the PI's anti-windup sees the
-sum.
+``hrnn-ff+pi`` adds a PI on the measured residual (a model never equals the plant): the HRNN
+command enters each plane's PI as its feed-forward term, so the PI's anti-windup sees the sum. The
+HRNN part stays a feed-forward: T-hat integrates its own command, not the sum (on the sum, the dead
+zone's hold u = T-hat / c would integrate the PI's output, a second integrator). The PI's gains
+(:data:`RESIDUAL_GAINS`) are tuned with the feed-forward in the loop (``catheter-twin tune --kind
+hrnn-ff+pi``).
 
 This module imports the pure models (``twin.sma``, ``twin.thermal``) and never the simulator.
 """
@@ -40,7 +43,7 @@ from numpy.typing import NDArray
 
 from controllers.controller import ControllerFlag
 from controllers.decoupling import reference_planes
-from controllers.pid import TWIN_TUNED_GAINS, PidController, PidGains
+from controllers.pid import PidController, PidGains
 from twin.errors import InvalidParameter
 from twin.measurement import Reference, TipMeasurement
 from twin.params import ThermalParams
@@ -53,6 +56,7 @@ __all__ = [
     "PlaneFeedForward",
     "HrnnFeedForwardController",
     "default_residual_gains",
+    "RESIDUAL_GAINS",
 ]
 
 
@@ -310,8 +314,6 @@ class HrnnFeedForwardController:
         if not measurement.valid:  # no residual to correct: the feed-forward alone
             self.flags |= int(ControllerFlag.HOLD_INVALID)
             return np.concatenate(duties)
-        for k, plane in enumerate(self.planes):  # T-hat follows the duty applied, not the ff's
-            plane.duty = np.asarray(out[2 * k : 2 * k + 2], dtype=float).copy()
         return out
 
     @property
@@ -320,6 +322,17 @@ class HrnnFeedForwardController:
         return (self.planes[0].theta_nn_rad, self.planes[1].theta_nn_rad)
 
 
+RESIDUAL_GAINS = PidGains(
+    kp=16.839,
+    ki=7.6383,
+    provenance="catheter-twin tune --kind hrnn-ff+pi --max-evaluations 30: the xz plane of the "
+    "twin, seed 0, 5 Hz held truth, step 45 deg + circle plane, the packaged models in the loop, "
+    "from TWIN_TUNED_GAINS['pi'] (docs/decisions.md 2026-12-17)",
+)
+"""The residual PI of ``hrnn-ff+pi``, tuned with the feed-forward in the loop (per degree: Kp
+0.294, Ki 0.133; the twin PI's 0.609, 0.170 overshot 1.2-3.0 deg on the thesis step with it)."""
+
+
 def default_residual_gains() -> PidGains:
-    """The twin-tuned PI (``controllers.pid.TWIN_TUNED_GAINS["pi"]``) on the residual."""
-    return TWIN_TUNED_GAINS["pi"]
+    """The residual PI of ``hrnn-ff+pi``: :data:`RESIDUAL_GAINS`."""
+    return RESIDUAL_GAINS

@@ -7,7 +7,7 @@ Built in:
         ``controllers.pid.tune``).
 
     ``hrnn-ff``, ``hrnn-ff+pi``: the thesis' HRNN feed-forward controller (section 4.3), alone or
-        with the twin-tuned PI on the measured residual (``controllers.hrnn_ff``); they need the
+        with a PI on the measured residual (``controllers.hrnn_ff.RESIDUAL_GAINS``); they need the
         identified plane models (``models=``) and the thermal parameters (``thermal=``), which the
         command line loads.
 
@@ -141,5 +141,5 @@ register(
 register(
     "hrnn-ff+pi",
     _hrnn_factory("hrnn-ff+pi", residual=True),
-    "HRNN feed-forward plus the twin-tuned PI on the measured residual",
+    "HRNN feed-forward plus a PI on the measured residual, tuned with the feed-forward in the loop",
 )

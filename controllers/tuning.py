@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, minimize
 
-from controllers.decoupling import planes_to_duty, split_pair
+from controllers.decoupling import planes_to_duty
 from controllers.pid import DEFAULT_TS_S, PidGains, PlanePid
 from twin.errors import InvalidInput, InvalidParameter
 from twin.kinematics import plane_angles
@@ -653,9 +653,7 @@ def thermal_surrogate_plant(
 
 class PlaneFeedForwardLike(Protocol):
     """One plane's feed-forward (``controllers.hrnn_ff.PlaneFeedForward``): reference in, the
-    pair's duties out, with its thermal estimate stepped on ``duty`` (the duties applied)."""
-
-    duty: NDArray[np.float64]
+    pair's duties out."""
 
     def reset(self) -> None: ...
 
@@ -672,8 +670,9 @@ def feedforward_in_the_loop(
 
     The feed-forward's command enters the PI as its ``feedforward`` term, so saturation and the
     anti-windup see the sum, exactly as in ``controllers.hrnn_ff.HrnnFeedForwardController``; the
-    feed-forward's thermal estimate is stepped on the duties the sum applies. Each fresh plant
-    resets the feed-forward, so every experiment of the tuning starts both from rest.
+    feed-forward stays a feed-forward (its estimate T-hat integrates its own command, so it is a
+    function of the reference alone). Each fresh plant resets the feed-forward, so every
+    experiment of the tuning starts both from rest.
 
     Returns:
         (plant factory, ``feedforward(r)`` for :class:`PlanePid`): the PI's ``update`` calls the
@@ -687,8 +686,6 @@ def feedforward_in_the_loop(
         step = plant_factory()
 
         def plant_step(u: float) -> float:
-            plus, minus = split_pair(u)
-            feedforward.duty = np.clip(np.array([float(plus), float(minus)]), 0.0, 1.0)
             periods[0] += 1
             return step(u)
 

@@ -193,9 +193,10 @@ def test_camera_planar_step_with_the_packaged_models(camera_planar_steps):
 @pytest.mark.render
 @pytest.mark.xfail(
     strict=True,
-    reason="the residual PI of hrnn-ff+pi is the twin-tuned PI, tuned on the plant before issue "
-    "13's re-calibration; on the new plant it overshoots the planar step by 1.19 deg (bar 1.0); "
-    "retune with catheter-twin tune (docs/decisions.md 2026-12-16)",
+    reason="the residual PI, tuned with the feed-forward in the loop (catheter-twin tune --kind "
+    "hrnn-ff+pi), still lets the planar step overshoot 1.51 deg (bar 1.0): at the last camera "
+    "frame before arrival the feed-forward's command plus the PI's P term saturate the duty; "
+    "every gain level that keeps the circle's accuracy does so (docs/decisions.md 2026-12-17)",
 )
 def test_camera_planar_step_feed_forward_plus_pi_does_not_overshoot(camera_planar_steps):
     assert camera_planar_steps["hrnn-ff+pi"]["overshoot_deg"] <= 1.0
@@ -270,20 +271,54 @@ def test_the_tuning_loop_is_the_deployed_hrnn_ff_plus_pi(wire_model):
     assert tuned.y.max() > 0.9 * reference  # it did move the model
 
 
-def test_hrnn_ff_plus_pi_heats_its_estimate_with_the_duty_it_applies(wire_model):
-    """T-hat of Fig 4.4 integrates the duty written to the wire: with the PI adding to the
-    feed-forward, that is the sum, not the feed-forward's own command."""
+def test_the_feed_forward_of_hrnn_ff_plus_pi_is_a_function_of_the_reference_alone(wire_model):
+    """With the PI on the residual the HRNN part stays a feed-forward: its T-hat integrates its
+    own command (not the sum), so the PI's correction never feeds back into it. Were T-hat to
+    follow the applied sum, the dead zone's hold u = T-hat / c would integrate the PI's output,
+    a second integrator in series with the PI's (the step then settled 0.03-0.28 deg off instead
+    of 0.01-0.07 on seeds 1-3 through the cameras; docs/decisions.md 2026-12-17)."""
     models = {p: PairModel(p, wire_model.neurons, wire_model.geometry) for p in ("xz", "yz")}
-    ctrl = HrnnFeedForwardController(models, PARAMS.thermal, residual_gains=PidGains(30.0, 0.0))
+    with_pi = HrnnFeedForwardController(models, PARAMS.thermal, residual_gains=PidGains(30.0, 5.0))
     alone = HrnnFeedForwardController(models, PARAMS.thermal)
     ref = Reference(math.radians(40.0), math.pi / 2)
-    applied = []
-    for k in range(30):
-        m = TipMeasurement(k * TS, True, theta_rad=0.0, phi_rad=0.0)
-        applied.append(ctrl.update(k * TS, m, ref))
-        alone.update(k * TS, m, ref)
-    expected = TwoLagThermal(PARAMS.thermal, 4)
-    for u in applied[:-1]:
-        expected.step_duty(u, TS)
-    np.testing.assert_allclose(ctrl.planes[0].thermal.temperature_k, expected.temperature_k[:2])
-    assert ctrl.planes[0].thermal.temperature_k[0] > alone.planes[0].thermal.temperature_k[0]
+    differ = False
+    for k in range(400):
+        m = TipMeasurement(k * TS, True, theta_rad=math.radians(0.05 * k), phi_rad=math.pi / 2)
+        u_pi = with_pi.update(k * TS, m, ref)
+        u_ff = alone.update(k * TS, m, ref)
+        differ |= not np.allclose(u_pi, u_ff)
+        for a, b in zip(with_pi.planes, alone.planes, strict=True):
+            np.testing.assert_array_equal(a.duty, b.duty)
+            np.testing.assert_array_equal(a.thermal.temperature_k, b.thermal.temperature_k)
+    assert differ  # the PI did act
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_camera_circle_feed_forward_plus_pi_beats_the_tuned_pi_on_an_unseen_seed(tmp_path):
+    """Issue 11's bar on the thesis circle through the cameras, scatter seed 2 (seen by neither
+    the tuning nor the identification): hrnn-ff+pi at least as accurate as the tuned PI in theta
+    and phi, with less energy and a lower peak temperature (measured: RMS theta 0.80 vs 0.95 deg,
+    phi 0.97 vs 1.79 deg, 75.6 vs 94.9 J, 67.7 vs 71.4 C)."""
+    from twin.app.compose import run_on_twin
+    from twin.run.scenarios import make_scenario
+
+    runs = {
+        name: run_on_twin(
+            make_scenario("circle"),
+            PARAMS,
+            tmp_path / name,
+            name,
+            sensor="camera",
+            video=False,
+            plots=False,
+            seed=2,
+        )
+        for name in ("hrnn-ff+pi", "pi")
+    }
+    ffpi, pi = runs["hrnn-ff+pi"], runs["pi"]
+    assert ffpi["rms_error_theta_deg"] <= pi["rms_error_theta_deg"]
+    assert ffpi["rms_error_phi_deg"] <= pi["rms_error_phi_deg"]
+    assert sum(ffpi["energy_j"].values()) < sum(pi["energy_j"].values())
+    assert max(ffpi["max_temperature_c"].values()) < max(pi["max_temperature_c"].values())
+    assert ffpi["controller_time_ms_p99"] <= 2.0

@@ -31,9 +31,14 @@ __all__ = [
     "DEFAULT_CIRCLE_PERIOD_S",
     "DEFAULT_CHATTER_WEIGHT",
     "TUNABLE_KINDS",
+    "RESIDUAL_OVERSHOOT_WEIGHT",
 ]
 
 TUNABLE_KINDS = ("pi", "pid", "hrnn-ff+pi")
+RESIDUAL_OVERSHOOT_WEIGHT = 5.0e4
+"""Overshoot weight of the ``hrnn-ff+pi`` cost: 1 deg on the 45 deg step costs 25, about half the
+step's ITAE (the feed-forward's command at the end of the rise is what overshoots; the PI's 1000
+makes 1 deg cost 0.5)."""
 """What :func:`tune_on_twin` tunes: the PI, the PID, and the residual PI of ``hrnn-ff+pi``."""
 
 DEFAULT_REFERENCE_DEG = 45.0
@@ -136,6 +141,7 @@ def tune_on_twin(
     plant = plane_plant(twin_duty_plant(p, seed), plane)
     options: dict[str, Any] = {}
     start = SURROGATE_GAINS.get(kind)
+    cost = TuningCost(chatter_weight=chatter_weight)
     if kind == "hrnn-ff+pi":
         from controllers.hrnn_ff import PlaneFeedForward
         from controllers.tuning import feedforward_in_the_loop
@@ -147,6 +153,13 @@ def tune_on_twin(
             plant, feedforward, p.loop.control_period_s
         )
         start = TWIN_TUNED_GAINS["pi"]
+        # no Ms bound: the FOPDT's dead time (0.63 s) is the cold wire's wait for the
+        # transformation, not the loop's small-signal delay; the twin PI itself has Ms = inf on it
+        cost = TuningCost(
+            chatter_weight=chatter_weight,
+            overshoot_weight=RESIDUAL_OVERSHOOT_WEIGHT,
+            max_sensitivity=None,
+        )
     amplitude = math.radians(reference_deg)
     tracking = (
         TrackingTask(
@@ -166,7 +179,7 @@ def tune_on_twin(
         identify_s=identify_s,
         duration_s=duration_s,
         max_evaluations=max_evaluations,
-        cost=TuningCost(chatter_weight=chatter_weight),
+        cost=cost,
         initial_rule="imc" if initial_rule == "surrogate" else initial_rule,
         initial_gains=start if initial_rule == "surrogate" else None,
         closed_loop_time_s=closed_loop_time_s,
