@@ -24,9 +24,10 @@ The look-ahead time per increment (``search_dt_s``) paces the passive tendon's c
 ``hrnn-ff+pi`` adds a PI on the measured residual (a model never equals the plant): the HRNN
 command enters each plane's PI as its feed-forward term, so the PI's anti-windup sees the sum. The
 HRNN part stays a feed-forward: T-hat integrates its own command, not the sum (on the sum, the dead
-zone's hold u = T-hat / c would integrate the PI's output, a second integrator). The PI's gains
-(:data:`RESIDUAL_GAINS`) are tuned with the feed-forward in the loop (``catheter-twin tune --kind
-hrnn-ff+pi``).
+zone's hold u = T-hat / c would integrate the PI's output, a second integrator), and it drops the
+lag term of (4.7), whose boost the PI's P term provides (:data:`RESIDUAL_FEEDFORWARD`). The PI's
+gains (:data:`RESIDUAL_GAINS`) are tuned with that feed-forward in the loop (``catheter-twin tune
+--kind hrnn-ff+pi``).
 
 This module imports the pure models (``twin.sma``, ``twin.thermal``) and never the simulator.
 """
@@ -57,6 +58,7 @@ __all__ = [
     "HrnnFeedForwardController",
     "default_residual_gains",
     "RESIDUAL_GAINS",
+    "RESIDUAL_FEEDFORWARD",
 ]
 
 
@@ -66,7 +68,8 @@ class FeedForwardSettings:
 
     Attributes:
         theta_tol_deg: Dead zone theta_tol [deg] (Table 4.1: 0.5).
-        k_temp_per_k: K_temp [1/K] of (4.7) (Table 4.1: 0.04).
+        k_temp_per_k: K_temp [1/K] of (4.7) (Table 4.1: 0.04); 0 leaves the static command
+            u = T_ff / c (4.5), as in ``hrnn-ff+pi`` (:data:`RESIDUAL_FEEDFORWARD`).
         full_duty_rise_k: c [K], the steady rise at 100 % duty (4.5, 4.6; Table 4.1: 78).
         delta_t_k: Active temperature increment per look-ahead step [K] (not given in the thesis;
             0.25 K, equations.md 1.7).
@@ -88,9 +91,12 @@ class FeedForwardSettings:
     max_temperature_step_k: float = 0.05
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.k_temp_per_k) and self.k_temp_per_k >= 0):
+            raise InvalidParameter(
+                f"FeedForwardSettings.k_temp_per_k = {self.k_temp_per_k!r}: must be >= 0"
+            )
         for name in (
             "theta_tol_deg",
-            "k_temp_per_k",
             "full_duty_rise_k",
             "delta_t_k",
             "search_dt_s",
@@ -102,6 +108,19 @@ class FeedForwardSettings:
                 raise InvalidParameter(f"FeedForwardSettings.{name} = {v!r}: must be > 0")
         if self.search_steps_per_period < 1:
             raise InvalidParameter("FeedForwardSettings.search_steps_per_period must be >= 1")
+
+
+RESIDUAL_FEEDFORWARD = FeedForwardSettings(k_temp_per_k=0.0, search_steps_per_period=6)
+"""The feed-forward of ``hrnn-ff+pi``: Table 4.1 without the lag term of (4.7), u = T_ff / c.
+
+K_temp (T_ff - T-hat) is a proportional boost on the model's thermal lag; with a PI on the
+residual, its P term on the measured error boosts the rise, and the two together saturated the
+duty at the last camera frame before arrival (planar step 1.51 deg over, thesis step 1.2-2.5 deg
+on seeds 1-3; without it, re-tuned, 0.08 and 0.1-0.15 deg; docs/decisions.md 2026-12-19).
+
+Without the boost T-hat reaches T_ff later, so both planes' look-aheads run most periods on the
+thesis step and the circle: 6 pair updates per plane and period (not 12) keep the controller's
+p99 under 2 ms (both planes at 12: about 3 ms)."""
 
 
 class _Search:
@@ -259,7 +278,8 @@ class HrnnFeedForwardController:
     Args:
         models: Identified pair per plane, ``{"xz": ..., "yz": ...}``.
         thermal: The thermal parameters of the estimate T-hat.
-        settings: Table 4.1 and the look-ahead.
+        settings: Table 4.1 and the look-ahead; None: :class:`FeedForwardSettings` (Table 4.1)
+            for the pure feed-forward, :data:`RESIDUAL_FEEDFORWARD` with ``residual_gains``.
         residual_gains: PI (or PID) gains on the measured plane errors; None: pure feed-forward
             (the measurement is not used at all, as in the thesis).
         name: Registry name for the run summary.
@@ -282,6 +302,8 @@ class HrnnFeedForwardController:
                     f"{name}: the {plane} model was identified for plane {models[plane].plane!r}"
                 )
         self.name = name
+        if settings is None and residual_gains is not None:
+            settings = RESIDUAL_FEEDFORWARD
         self.planes = tuple(PlaneFeedForward(models[p], thermal, settings) for p in PLANES)
         self._commands = [0.0, 0.0]
         self.residual: PidController | None = None
@@ -323,14 +345,16 @@ class HrnnFeedForwardController:
 
 
 RESIDUAL_GAINS = PidGains(
-    kp=16.839,
-    ki=7.6383,
+    kp=8.1199,
+    ki=4.4762,
     provenance="catheter-twin tune --kind hrnn-ff+pi --max-evaluations 30: the xz plane of the "
-    "twin, seed 0, 5 Hz held truth, step 45 deg + circle plane, the packaged models in the loop, "
-    "from TWIN_TUNED_GAINS['pi'] (docs/decisions.md 2026-12-17)",
+    "twin, seed 0, 5 Hz held truth, step 45 deg + circle plane, the packaged models and "
+    "RESIDUAL_FEEDFORWARD in the loop (its look-ahead budget then 12 pair updates per period), "
+    "from TWIN_TUNED_GAINS['pi'] (docs/decisions.md 2026-12-19)",
 )
-"""The residual PI of ``hrnn-ff+pi``, tuned with the feed-forward in the loop (per degree: Kp
-0.294, Ki 0.133; the twin PI's 0.609, 0.170 overshot 1.2-3.0 deg on the thesis step with it)."""
+"""The residual PI of ``hrnn-ff+pi``, tuned with its feed-forward (:data:`RESIDUAL_FEEDFORWARD`)
+in the loop (per degree: Kp 0.142, Ki 0.078, a quarter and a half of the twin PI's 0.609, 0.170:
+the feed-forward carries the command, the PI only the model's error)."""
 
 
 def default_residual_gains() -> PidGains:

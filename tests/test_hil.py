@@ -214,6 +214,42 @@ def test_a_write_queued_during_a_stall_is_refused_by_the_latched_watchdog():
     rig.close()
 
 
+def test_a_rig_slower_than_real_time_still_answers_every_request():
+    """A step that is due lets a waiting request through first: a rig whose steps take twice the
+    control period (a slow machine) answers late but never goes silent (it used to step on and
+    on while behind, and the client saw a dead link)."""
+    from twin.io.rig_server import VirtualRig
+
+    rig = VirtualRig(PARAMS, deliver="none")
+    step = rig.twin.step
+
+    def slow_step(duty):  # type: ignore[no-untyped-def]
+        time.sleep(2 * rig.ts)
+        return step(duty)
+
+    rig.twin.step = slow_step  # type: ignore[method-assign]
+    port = rig.bind()
+    server = threading.Thread(target=rig.serve, kwargs={"duration_s": 40 * rig.ts}, daemon=True)
+    server.start()
+    sock = zmq.Context.instance().socket(zmq.REQ)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.RCVTIMEO, int(5 * rig.ts * 1e3))  # the client's link timeout
+    sock.connect(f"tcp://127.0.0.1:{port}")
+    latencies_s = []
+    try:
+        for _ in range(10):
+            t0 = time.monotonic()
+            sock.send(encode({"op": "read"}))
+            assert decode(sock.recv())["ok"]
+            latencies_s.append(time.monotonic() - t0)
+            time.sleep(3 * rig.ts)  # the rig falls further behind between requests
+    finally:
+        sock.close(0)
+        server.join(timeout=10)
+    assert rig.steps > 0
+    assert max(latencies_s) < 2 * rig.ts + 0.02  # at most the one step under way
+
+
 @pytest.mark.render
 def test_frames_that_stop_arriving_latch_a_camera_fault(tmp_path, rig_factory):
     rig = rig_factory()  # rendered cameras at 5 Hz

@@ -143,12 +143,12 @@ def tune_on_twin(
     start = SURROGATE_GAINS.get(kind)
     cost = TuningCost(chatter_weight=chatter_weight)
     if kind == "hrnn-ff+pi":
-        from controllers.hrnn_ff import PlaneFeedForward
+        from controllers.hrnn_ff import RESIDUAL_FEEDFORWARD, PlaneFeedForward
         from controllers.tuning import feedforward_in_the_loop
         from twin.app.plane_models import load_plane_models
 
         models = load_plane_models(p, hrnn_models)
-        feedforward = PlaneFeedForward(models[plane], p.thermal)
+        feedforward = PlaneFeedForward(models[plane], p.thermal, RESIDUAL_FEEDFORWARD)
         plant, options["feedforward"] = feedforward_in_the_loop(
             plant, feedforward, p.loop.control_period_s
         )

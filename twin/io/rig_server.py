@@ -200,7 +200,9 @@ class VirtualRig:
         try:
             while duration_s is None or self.time_s < duration_s:
                 wait_s = self._t0 + (self.steps + 1) * self.ts - self.clock.now()
-                if wait_s > 0 and poller.poll(max(int(wait_s * 1e3), 0)):
+                # a step that is due still lets a waiting request through first (a poll of 0 ms):
+                # a rig slower than real time answers late, it never goes silent
+                if poller.poll(max(int(wait_s * 1e3), 0)):
                     self._answer()
                     continue
                 self._step_due()
