@@ -116,7 +116,7 @@ RESIDUAL_FEEDFORWARD = FeedForwardSettings(k_temp_per_k=0.0, search_steps_per_pe
 K_temp (T_ff - T-hat) is a proportional boost on the model's thermal lag; with a PI on the
 residual, its P term on the measured error boosts the rise, and the two together saturated the
 duty at the last camera frame before arrival (planar step 1.51 deg over, thesis step 1.2-2.5 deg
-on seeds 1-3; without it, re-tuned, 0.08 and 0.1-0.15 deg; docs/decisions.md 2026-12-19).
+on seeds 1-3; without it, re-tuned, 0.07 and 0.10-0.14 deg; docs/decisions.md 2026-12-19).
 
 Without the boost T-hat reaches T_ff later, so both planes' look-aheads run most periods on the
 thesis step and the circle: 6 pair updates per plane and period (not 12) keep the controller's
