@@ -12,7 +12,6 @@ import ast
 import html
 import json
 import math
-import time
 from pathlib import Path
 
 import pytest
@@ -257,12 +256,12 @@ def test_twin_values_are_formatted_with_their_unit() -> None:
 
 
 @pytest.mark.slow
-def test_quick_mode_runs_every_experiment_within_5_minutes(tmp_path: Path) -> None:
+@pytest.mark.long
+def test_quick_mode_runs_every_experiment(tmp_path: Path) -> None:
+    """Every experiment of the table in quick mode (its wall time is a speed figure, not a bar
+    here: 176 s on an AVX-512 machine, longer without; docs/decisions.md 2026-12-19)."""
     out = tmp_path / "quick"
-    t0 = time.perf_counter()
     outcome = rp.reproduce(out, quick=True)
-    wall = time.perf_counter() - t0
-    assert wall < 300.0, wall
     rows = outcome.report.rows
     assert [r.figure.id for r in rows] == [f.id for f in FIGURES]
     assert not [r.figure.id for r in rows if r.verdict == "error"]

@@ -46,6 +46,7 @@ def test_the_default_step_bends_like_1_ms_in_open_loop():
 
 
 @pytest.mark.slow
+@pytest.mark.long
 def test_the_default_step_is_within_the_bar_of_1_ms_open_and_closed_loop():
     """Measured 0.083 / 0.250 / 0.150 / 0.180 deg (open loop, step pi, step pid-thesis, circle
     pid; docs/decisions.md 2026-12-17)."""
