@@ -192,19 +192,25 @@ def test_hrnn_models_without_an_hrnn_controller_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
+def _camera_runs(scenario, folder, names, **options):  # type: ignore[no-untyped-def]
+    """``scenario`` through the cameras (no video) once per controller name: name -> summary."""
+    from twin.app.compose import run_on_twin
+
+    return {
+        name: run_on_twin(
+            scenario, PARAMS, folder / name, name, sensor="camera", video=False, **options
+        )
+        for name in names
+    }
+
+
 @pytest.fixture(scope="module")
 def camera_planar_steps(tmp_path_factory):  # type: ignore[no-untyped-def]
     """The planar step through the cameras with the shipped models and with the thesis PID."""
-    from twin.app.compose import run_on_twin
     from twin.run.scenarios import planar_step_scenario
 
     folder = tmp_path_factory.mktemp("planar-steps")
-    return {
-        name: run_on_twin(
-            planar_step_scenario(), PARAMS, folder / name, name, sensor="camera", video=False
-        )
-        for name in ("hrnn-ff", "hrnn-ff+pi", "pid-thesis")
-    }
+    return _camera_runs(planar_step_scenario(), folder, ("hrnn-ff", "hrnn-ff+pi", "pid-thesis"))
 
 
 @pytest.mark.slow
@@ -236,7 +242,7 @@ def test_camera_planar_step_feed_forward_plus_pi_does_not_overshoot(camera_plana
     strict=True,
     reason="thesis Figs 4.10-4.12 (the PID heats xz+ more) came from the thesis PID's overshoot; "
     "on the re-calibrated plant of issue 13 the thesis PID barely overshoots and xz+ peaks at "
-    "66.4-66.5 C against the feed-forward's 66.8 C, which settles 0.4 deg high inside its dead "
+    "66.4 C against the feed-forward's 66.8 C, which settles 0.7 deg high, past its dead "
     "zone (docs/decisions.md 2026-12-16; issue 11)",
 )
 def test_camera_planar_step_feed_forward_keeps_xz_plus_cooler_than_the_pid(camera_planar_steps):
@@ -268,7 +274,7 @@ def _model_plane_plant(model: PairModel):  # type: ignore[no-untyped-def]
 
 def test_the_tuning_loop_is_the_deployed_hrnn_ff_plus_pi(wire_model):
     """controllers.tuning.feedforward_in_the_loop runs the residual PI exactly as the deployed
-    hrnn-ff+pi does (the feed-forward inside the PI's saturation, T-hat on the applied duty), so
+    hrnn-ff+pi does (the feed-forward inside the PI's saturation, T-hat on its own command), so
     gains tuned with it mean the same in the controller: same plant, same trajectory, bit for
     bit."""
     from controllers.tuning import feedforward_in_the_loop, simulate_step
@@ -324,23 +330,10 @@ def test_the_feed_forward_of_hrnn_ff_plus_pi_is_a_function_of_the_reference_alon
 def camera_circles_seed_2(tmp_path_factory):  # type: ignore[no-untyped-def]
     """The thesis circle through the cameras, scatter seed 2 (seen by neither the tuning nor the
     identification), with hrnn-ff+pi and the tuned PI."""
-    from twin.app.compose import run_on_twin
     from twin.run.scenarios import make_scenario
 
     folder = tmp_path_factory.mktemp("circles")
-    return {
-        name: run_on_twin(
-            make_scenario("circle"),
-            PARAMS,
-            folder / name,
-            name,
-            sensor="camera",
-            video=False,
-            plots=False,
-            seed=2,
-        )
-        for name in ("hrnn-ff+pi", "pi")
-    }
+    return _camera_runs(make_scenario("circle"), folder, ("hrnn-ff+pi", "pi"), plots=False, seed=2)
 
 
 @pytest.mark.slow

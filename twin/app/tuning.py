@@ -35,11 +35,12 @@ __all__ = [
 ]
 
 TUNABLE_KINDS = ("pi", "pid", "hrnn-ff+pi")
+"""What :func:`tune_on_twin` tunes: the PI, the PID, and the residual PI of ``hrnn-ff+pi``."""
+
 RESIDUAL_OVERSHOOT_WEIGHT = 5.0e4
 """Overshoot weight of the ``hrnn-ff+pi`` cost: 1 deg on the 45 deg step costs 25, about half the
 step's ITAE (the feed-forward's command at the end of the rise is what overshoots; the PI's 1000
 makes 1 deg cost 0.5)."""
-"""What :func:`tune_on_twin` tunes: the PI, the PID, and the residual PI of ``hrnn-ff+pi``."""
 
 DEFAULT_REFERENCE_DEG = 45.0
 """Plane step of the tuning cost: the circle's plane amplitude (and ~ the step's 42.4 deg)."""
