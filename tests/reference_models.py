@@ -66,21 +66,38 @@ class ReferenceThreePhaseHRNN:
         self.f_m = state.f_m.copy()
         self.f_a = state.f_a.copy()
 
-    def update(self, stress_pa: np.ndarray, temperature_k: np.ndarray) -> None:
+    def update(
+        self, stress_pa: np.ndarray, temperature_k: np.ndarray, keep_slope: bool = False
+    ) -> None:
         """(3.12) or the rate-independent clamp, (3.13) with thresholds (3.17), (3.18) at f_A(k-1),
-        simplified by (3.20)-(3.22)."""
+        simplified by (3.20)-(3.22). ``keep_slope``: also d f_M+ / d sigma of this update, by the
+        chain rule on the expit form (S' = chi_m S (1 - S))."""
         s = np.asarray(stress_pa, dtype=float).reshape(-1, 1)
         t = np.asarray(temperature_k, dtype=float).reshape(-1, 1)
         sigma_f = self.s0 + self.af * (t - self.tf) * self.f_a  # (3.17)
         sigma_r = sigma_f - self.width  # (3.18)
         s_f = expit(self.chi_m * (s - sigma_f))
         s_r = expit(self.chi_m * (s - sigma_r))
+        ds_f, ds_r = self.chi_m * s_f * (1.0 - s_f), self.chi_m * s_r * (1.0 - s_r)
         if self.rule == "rate_independent":  # the fraction moves only into a sigmoid's flank
             f_m = np.where(self.f_m < s_f, s_f, np.where(self.f_m > s_r, s_r, self.f_m))
+            slope = np.where(self.f_m < s_f, ds_f, np.where(self.f_m > s_r, ds_r, 0.0))
         else:
             f_m = (1.0 - self.f_m) * s_f + self.f_m * s_r  # (3.12)
+            slope = (1.0 - self.f_m) * ds_f + self.f_m * ds_r
         self.f_m = np.clip(f_m, 0.0, 1.0)
         self.f_a = expit(self.chi_a * (t - self.tf)) * np.ones_like(self.f_m)  # (3.13)
+        self.d_fm = slope if keep_slope else None
+
+    def linearisation_slope(self) -> tuple[np.ndarray, np.ndarray]:
+        """d(C, X)/d sigma of :meth:`linearisation` through the last update's f_M+ (f_A holds)."""
+        assert self.d_fm is not None
+        # per neuron, (x_M+ + x_M+/-)/E_M + x_A/E_A moves by (1/E_M - f_A/E_A - (1 - f_A)/E_M) f'
+        per_fraction = 1.0 / self.e_m - self.f_a / self.e_a - (1.0 - self.f_a) / self.e_m
+        return (
+            np.sum(self.w2 * per_fraction * self.d_fm, axis=-1),
+            self.eps_t * np.sum(self.w2 * self.d_fm, axis=-1),
+        )
 
     def linearisation(self) -> tuple[np.ndarray, np.ndarray]:
         """strain = C sigma + X: the series output (3.19) summed with weights w^2 (3.23)."""
@@ -210,49 +227,53 @@ class ReferenceLoop:
     def implicit_update(
         self, strain: np.ndarray, temperature_k: np.ndarray, compliance: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The stress on the structure's load line, by the same Illinois steps as the Twin's."""
+        """The stress on the structure's load line, by the same safeguarded Newton steps as the
+        Twin's (each tendon's bracket from the signs of r, bisection where Newton leaves it)."""
         hrnn = self.tw.hrnn
         c, x = hrnn.linearisation()
         sigma0 = np.maximum((strain - x) / c, 0.0)
         before = hrnn.state
 
-        def residual(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def residual(sigma: np.ndarray) -> tuple[list[float], np.ndarray, list[float]]:
+            """r = sigma - g(sigma), g, and dr/d sigma (1 + (s + X' + g C') / C where taut)."""
             hrnn.set_state(before)
-            hrnn.update(sigma, temperature_k)
+            hrnn.update(sigma, temperature_k, keep_slope=True)
             c, x = hrnn.linearisation()
+            dc, dx = hrnn.linearisation_slope()
             g = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
-            return sigma - g, g
+            slope = np.where(g > 0.0, 1.0 + (compliance + dx + g * dc) / c, 1.0)
+            return (sigma - g).tolist(), g, slope.tolist()
 
-        r0, g0 = residual(sigma0)
-        bad = np.abs(r0) > TOLERANCE_PA
-        if not np.any(bad):
+        r, g, slope = residual(sigma0)
+        if np.max(np.abs(r)) <= TOLERANCE_PA:
             return sigma0, strain
-        sigma = np.where(bad, g0, sigma0)
-        r, _ = residual(sigma)
-        low_first = r0 < 0.0
-        a, ra = np.where(low_first, sigma0, sigma), np.where(low_first, r0, r)
-        b, rb = np.where(low_first, sigma, sigma0), np.where(low_first, r, r0)
-        wrong = bad & ((ra > 0.0) | (rb < 0.0))
-        b = np.where(wrong, np.maximum(a, b), b)
-        a = np.where(wrong, 0.0, a)
-        ra = np.where(wrong, -np.inf, ra)
-        rb = np.where(wrong, np.inf, rb)
-        side = np.zeros(4)
+        sigma = sigma0.tolist()
+        lo, hi, lo_seen = [0.0] * 4, [math.inf] * 4, [False] * 4
+        widths: list[list[float]] = [[], [], [], []]  # each tendon's full brackets, in order
         for _ in range(40):
-            if np.max(np.abs(np.where(bad, r, 0.0))) <= TOLERANCE_PA:
+            for i in range(4):
+                if abs(r[i]) <= TOLERANCE_PA:
+                    continue
+                if r[i] < 0.0:
+                    lo[i] = max(lo[i], sigma[i])
+                    lo_seen[i] = True
+                else:
+                    hi[i] = min(hi[i], sigma[i])
+                newton = sigma[i] - r[i] / slope[i]
+                if lo_seen[i] and hi[i] < math.inf:
+                    widths[i].append(hi[i] - lo[i])
+                    halved = len(widths[i]) < 3 or widths[i][-1] <= 0.5 * widths[i][-3]
+                    inside = lo[i] < newton < hi[i]
+                    sigma[i] = newton if inside and halved else 0.5 * (lo[i] + hi[i])
+                elif newton <= 0.0:
+                    sigma[i] = sigma[i] - r[i]
+                else:
+                    sigma[i] = newton
+            r, g, slope = residual(np.array(sigma))
+            if np.max(np.abs(r)) <= TOLERANCE_PA:
                 break
-            secant = np.isfinite(ra) & np.isfinite(rb) & (rb > ra)
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                falsi = b - rb * (b - a) / (rb - ra)
-            sigma = np.where(bad, np.where(secant, falsi, 0.5 * (a + b)), sigma0)
-            r, _ = residual(sigma)
-            high, low = bad & (r > 0.0), bad & ~(r > 0.0)
-            ra = np.where(high & (side > 0.0), 0.5 * ra, ra)
-            rb = np.where(low & (side < 0.0), 0.5 * rb, rb)
-            b, rb = np.where(high, sigma, b), np.where(high, r, rb)
-            a, ra = np.where(low, sigma, a), np.where(low, r, ra)
-            side = np.where(high, 1.0, np.where(low, -1.0, side))
-        return sigma, strain - compliance * (sigma - sigma0)
+        sigma_pa = np.array(sigma)
+        return sigma_pa, strain - compliance * (sigma_pa - sigma0)
 
     def apply_coupling(self) -> None:
         tw = self.tw

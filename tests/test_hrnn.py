@@ -409,6 +409,65 @@ def test_two_phase_rejects_beta_above_alpha():
 # ------------------------------------------------------------------------------------------
 
 
+# ------------------------------------------------------------------------------------------
+# the stress slope of an update (the coupling's Newton solve)
+# ------------------------------------------------------------------------------------------
+
+
+@FAST
+@given(
+    seed=st.integers(0, 10_000),
+    rule=st.sampled_from(UPDATE_RULES),
+    prefix=st.lists(st.tuples(st.floats(0.0, 3e8), st.floats(C0 + 10, C0 + 90)), max_size=6),
+    stress_pa=st.floats(0.0, 3e8),
+    temp_k=st.floats(C0 + 10, C0 + 90),
+)
+def test_the_kept_stress_slope_is_the_derivative_of_the_linearisation(
+    seed, rule, prefix, stress_pa, temp_k
+):
+    """(dC, dX)/d sigma from :meth:`linearisation_slope` against central differences of the
+    same update from the same state, on smooth stretches (a rate-independent kink, where f_M+
+    starts to move, has two one-sided slopes: the test takes the difference on one side)."""
+    net = ThreePhaseHRNN(random_neurons(seed, n=20, batch=(2,)).replace(update_rule=rule))
+    net.reset(C0 + 24.0, state="detwinned", detwinned_fraction=0.5)
+    for s, t in prefix:
+        net.update(s, t)
+    before = net.state
+    net.update(stress_pa, temp_k, keep_slope=True)
+    kept = net.f_m.copy(), net.f_a.copy()
+    dc, dx = net.linearisation_slope()
+    plain = net.copy()
+    plain.set_state(before)
+    plain.update(stress_pa, temp_k)
+    assert np.array_equal(plain.f_m, kept[0]) and np.array_equal(plain.f_a, kept[1])
+    h = 1e3  # [Pa]: chi_m h = 0.02 at most
+    lin = []
+    for s in (stress_pa - h, stress_pa, stress_pa + h):
+        net.set_state(before)
+        net.update(s, temp_k)
+        lin.append(net.linearisation())
+    for k, got in enumerate((dc, dx)):
+        left = (lin[1][k] - lin[0][k]) / h
+        right = (lin[2][k] - lin[1][k]) / h
+        scale = np.maximum(np.abs(left) + np.abs(right), 1e-30 if k == 0 else 1e-18)
+        smooth = np.abs(left - right) <= 0.05 * scale  # no kink within h
+        central = 0.5 * (left + right)
+        rounding = 4.0 * np.spacing(np.abs(lin[1][k])) / h  # of the differences themselves
+        np.testing.assert_allclose(got[smooth], central[smooth], rtol=0.02, atol=rounding.max())
+        assert np.all(got >= 0.0)  # more stress, more detwinned: C and X only grow
+
+
+def test_a_slope_not_kept_by_the_last_update_is_refused():
+    net = ThreePhaseHRNN(random_neurons(1))
+    with pytest.raises(InvalidInput, match="keep_slope"):
+        net.linearisation_slope()
+    net.update(5e7, C0 + 30.0, keep_slope=True)
+    net.linearisation_slope()
+    net.update(5e7, C0 + 30.0)
+    with pytest.raises(InvalidInput, match="keep_slope"):
+        net.linearisation_slope()
+
+
 def _soft(rule: str, chi_m: float = 1e-7) -> ThreePhaseHRNN:
     return ThreePhaseHRNN(random_neurons(5, n=40).replace(chi_m_per_pa=chi_m, update_rule=rule))
 

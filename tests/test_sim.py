@@ -260,83 +260,84 @@ def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(materia
 
 # Recorded with ReferenceLoop (the loop as first written, commit 784d0ce, at the present physics
 # step and present-length strain; re-recorded 2026-12-16 for the load-line calibrated,
-# rate-independent material and 2026-12-17 for the coupling solved on the structure's load line
-# to 0.05 MPa) on the default material, seed 0: tip [m]
+# rate-independent material, 2026-12-17 for the coupling solved on the structure's load line
+# to 0.05 MPa and 2026-12-19 for its safeguarded Newton solve: tip within 0.013 mm and stresses
+# within 0.02 MPa of the Illinois recording) on the default material, seed 0: tip [m]
 # and stresses [Pa] at t = 5, 10, 15, 20 s.
 RECORDED_PULSE = [
     (
-        0.04199335203113041,
-        -5.518725003168786e-05,
-        0.12268695456581435,
-        102145084.94937615,
-        39838066.06524828,
-        9350705.483657273,
-        9432249.309302043,
+        0.04198549763036074,
+        -5.5188058502188344e-05,
+        0.12269059342727949,
+        102146412.05012114,
+        39838028.16468085,
+        9350764.25110167,
+        9432307.903463386,
     ),
     (
-        0.03310529056487916,
-        -5.596078323069617e-05,
-        0.1263268183473123,
-        48293756.192032896,
-        33648.649086320496,
-        9410533.119304875,
-        9492205.540215848,
+        0.033106634076859064,
+        -5.596067579382569e-05,
+        0.12632631394414875,
+        48293192.42060384,
+        30648.74320404801,
+        9410523.02092288,
+        9492195.40056165,
     ),
     (
-        0.04852600139780971,
-        -5.445047603161681e-05,
-        0.11932693941639763,
-        113299201.42694923,
-        40412689.570494205,
-        9294459.598442547,
-        9376026.174961941,
+        0.04852038532240929,
+        -5.4451210129758216e-05,
+        0.11933015090138442,
+        113299493.11000304,
+        40411410.83808521,
+        9294516.087494334,
+        9376082.671168983,
     ),
     (
-        0.04020348395740285,
-        -5.534686945907615e-05,
-        0.12350234376486172,
-        60927055.8935672,
-        1655498.81045184,
-        9364137.418901615,
-        9445818.517028458,
+        0.04019104922180692,
+        -5.53480808021645e-05,
+        0.12350785896357534,
+        60928458.839993194,
+        1671714.1898346874,
+        9364228.66284076,
+        9445909.667552253,
     ),
 ]
 RECORDED_RANDOM = [
     (
-        0.010892520882901999,
-        -0.004522316107342824,
-        0.13129897167992832,
-        76147660.8556649,
-        60646476.459370494,
-        57561353.0071869,
-        63997228.09105378,
+        0.010887452147124813,
+        -0.0045229760825102544,
+        0.13129949990645365,
+        76160388.84288065,
+        60666458.81058989,
+        57560841.21672531,
+        63997638.25474036,
     ),
     (
-        0.00109917857768775,
-        -0.00044758949033815487,
-        0.1319929246907709,
-        89868316.35176684,
-        88509886.7242164,
-        78625937.22391057,
-        79048359.93791874,
+        0.0010978032691877759,
+        -0.0004487290120137492,
+        0.13199293505576562,
+        89869002.3250526,
+        88510062.00171424,
+        78624912.76922135,
+        79061153.66311185,
     ),
     (
-        -0.0005183809494794816,
-        -0.0005231251998886195,
-        0.13199727653694937,
-        101246889.5494884,
-        101979900.38275786,
-        99134286.09641853,
-        99873735.0752562,
+        -0.0005148988410667997,
+        -0.0005204990266890683,
+        0.1319973083642783,
+        101251289.0862776,
+        101979379.1874131,
+        99124183.41375999,
+        99859920.55888481,
     ),
     (
-        -0.0005181913681575236,
-        0.005450365154310554,
-        0.1318493757440806,
-        101244161.89509189,
-        101976358.58714019,
-        120661961.81387448,
-        112988564.92269118,
+        -0.0005147121870812165,
+        0.00544547901705718,
+        0.13184966903991027,
+        101248564.26841912,
+        101975844.6666019,
+        120657931.41443484,
+        112974388.77932401,
     ),
 ]
 
@@ -618,3 +619,35 @@ def test_structure_compliance_is_the_chains_settled_give_to_one_tendons_tension(
     with_own = structure_compliance(jacobian, dof_stiffness, model.tendon_stiffness, area, length)
     assert with_own[0] == pytest.approx(measured_s[0], rel=1e-9)
     assert measured_s[0] < 0.5 * measured_s[1]  # the antagonist's spring stiffens the chain
+
+
+def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():
+    """20 s of heating, cooling and antagonistic pulls: every implicit update ends within the
+    0.05 MPa stress tolerance, in 2.5 network evaluations on average (measured 2.54, at most 7;
+    the Illinois regula falsi it replaced needed 9.7: docs/decisions.md 2026-12-19)."""
+    tw = Twin(PARAMS, seed=0)
+    implicit = tw._implicit
+    evaluate = implicit._residual
+    counts: list[int] = []
+    last_r: list[list[float]] = []
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        counts[-1] += 1
+        r, g, slope = evaluate(*args)
+        last_r[-1] = r
+        return r, g, slope
+
+    solve = implicit.update
+
+    def solved(*args):  # type: ignore[no-untyped-def]
+        counts.append(0)
+        last_r.append([])
+        return solve(*args)
+
+    implicit._residual, implicit.update = counted, solved
+    for k in range(1000):
+        t = k * tw.control_period_s
+        tw.step(np.array([0.75 * (t < 12), 0.3 * (5 < t < 15), 1.0 * (t > 14), 0.0]))
+    assert len(counts) > 2000
+    assert max(max(map(abs, r)) for r in last_r) <= STRESS_TOLERANCE_PA
+    assert np.mean(counts) < 3.0 and max(counts) <= 10, (np.mean(counts), max(counts))

@@ -10,7 +10,7 @@ series HRNN tendon (thesis 3.19, 3.23) to a strain-controlled wire, as public AP
 * :func:`structure_compliance`: how far a tendon's strain gives way to its own stress through the
   chain and the other tendons;
 * :class:`ImplicitSeriesUpdate`: one HRNN update whose stress is consistent with the strain it
-  produces on the structure's load line (predictor, then a bracketed regula falsi where the
+  produces on the structure's load line (predictor, then a safeguarded Newton solve where the
   predictor misses: equations.md 2, the explicit sigma(k-1) loop chatters between martensite and
   austenite there). It keeps the
   network's linearisation ``eps = C sigma + X`` (3.19, 3.23) from the update that produced it, so the
@@ -18,6 +18,8 @@ series HRNN tendon (thesis 3.19, 3.23) to a strain-controlled wire, as public AP
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -39,7 +41,8 @@ STRESS_TOLERANCE_PA = 0.05e6
 stays within it, and the implicit update solves sigma = g(sigma) to it (docs/decisions.md
 2026-12-17: 2 MPa left the loop 1.9-2.5 deg from its converged solution)."""
 CORRECTOR_ITERATIONS = 40
-"""Most evaluations of the implicit solve (bracketed regula falsi, Illinois variant)."""
+"""Most corrector evaluations of the implicit solve (safeguarded Newton; 2.5 in all on average,
+including the predictor's, docs/decisions.md 2026-12-19)."""
 
 
 def structure_compliance(
@@ -171,9 +174,13 @@ class ImplicitSeriesUpdate:
         strain-controlled, a neuron in its sigmoid's flank) the explicit sigma(k-1) loop would
         chatter (equations.md 2) and the rate-independent update keep the overshoot, so the
         update is redone from the same state at the root of r = sigma - g(sigma). r increases
-        with sigma (more stress detwins more: X and C grow), so sigma0 and g(sigma0) bracket the
-        root; the Illinois variant of regula falsi closes the bracket until |r| <= the tolerance
-        (two or three evaluations, typically).
+        with sigma (more stress detwins more: X and C grow; dr/d sigma >= 1). Newton steps with
+        the network's own slope (:meth:`ThreePhaseHRNN.advance_slope_unchecked`) move each
+        tendon until |r| <= the tolerance, inside the bracket the signs of r have shown so far
+        (r(0) <= 0); a step that leaves the bracket, or a bracket that did not halve in two
+        moves, is a bisection instead (the rate-independent clamps give r kinks, where one
+        side's slope misleads). 2.5 evaluations on average, the predictor's included (the
+        Illinois regula falsi before it: 9.7; docs/decisions.md 2026-12-19).
 
         Args:
             strain: Tendon strains (4,) at the present positions.
@@ -189,49 +196,59 @@ class ImplicitSeriesUpdate:
         hrnn = self.hrnn
         phases, before = hrnn.phase_view(), self._before
         np.copyto(before, phases)
-        hrnn.advance_unchecked(sigma0[:, None], temperature_k)
-        self.lin = c, x = hrnn.linearisation_unchecked()
-        sigma1 = np.maximum((strain - x) / c, 0.0)
-        r0 = sigma0 - sigma1
-        if not max(map(abs, r0.tolist())) > STRESS_TOLERANCE_PA:
-            return sigma0, sigma1, strain
-        # the series update leaves sigma_neuron_pa alone: restoring f_M+ and f_A restores it all
-        bad = np.abs(r0) > STRESS_TOLERANCE_PA
-
-        def residual(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            np.copyto(phases, before)
-            hrnn.advance_unchecked(sigma[:, None], temperature_k)
-            self.lin = c, x = hrnn.linearisation_unchecked()
-            g = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
-            return sigma - g, g
-
-        sigma = np.where(bad, sigma1, sigma0)
-        r, g = residual(sigma)
-        # the bracket [a, b] with r(a) <= 0 <= r(b) (r(sigma0) = r0 is known)
-        low_first = r0 < 0.0
-        a, ra = np.where(low_first, sigma0, sigma), np.where(low_first, r0, r)
-        b, rb = np.where(low_first, sigma, sigma0), np.where(low_first, r, r0)
-        wrong = bad & ((ra > 0.0) | (rb < 0.0))
-        if wrong.any():  # not monotone here (a clamp's kink): bisect on [0, the larger end]
-            b = np.where(wrong, np.maximum(a, b), b)
-            a = np.where(wrong, 0.0, a)
-            ra = np.where(wrong, -np.inf, ra)
-            rb = np.where(wrong, np.inf, rb)
-        side = np.zeros_like(sigma)
+        r, g, slope = self._residual(sigma0, strain, temperature_k, sigma0, compliance)
+        if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
+            return sigma0, g, strain
+        # per tendon: the bracket lo <= root <= hi (r(0) = -g(0) <= 0) and Newton's step in it
+        sigma = sigma0.tolist()
+        n = len(sigma)
+        lo, hi, lo_seen = [0.0] * n, [math.inf] * n, [False] * n
+        width_1, width_2 = [math.inf] * n, [math.inf] * n  # the bracket one and two moves ago
         for _ in range(CORRECTOR_ITERATIONS):
-            if not max(map(abs, np.where(bad, r, 0.0).tolist())) > STRESS_TOLERANCE_PA:
+            for i, (s_i, r_i, d_i) in enumerate(zip(sigma, r, slope, strict=True)):
+                if abs(r_i) <= STRESS_TOLERANCE_PA:
+                    continue
+                if r_i < 0.0:
+                    lo[i], lo_seen[i] = max(lo[i], s_i), True
+                else:
+                    hi[i] = min(hi[i], s_i)
+                step = s_i - r_i / d_i
+                if lo_seen[i] and hi[i] < math.inf:
+                    # bisect where Newton leaves the bracket or the bracket did not halve in two
+                    # moves (at a kink of the clamps one side's slope misleads: Brent's rule)
+                    width = hi[i] - lo[i]
+                    if not lo[i] < step < hi[i] or width > 0.5 * width_2[i]:
+                        step = 0.5 * (lo[i] + hi[i])
+                    width_1[i], width_2[i] = width, width_1[i]
+                elif step <= 0.0:  # above the root, nothing seen below: g(sigma) in [0, sigma)
+                    step = s_i - r_i
+                sigma[i] = step
+            np.copyto(phases, before)
+            r, g, slope = self._residual(np.array(sigma), strain, temperature_k, sigma0, compliance)
+            if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
                 break
-            secant = np.isfinite(ra) & np.isfinite(rb) & (rb > ra)
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                falsi = b - rb * (b - a) / (rb - ra)
-            sigma = np.where(bad, np.where(secant, falsi, 0.5 * (a + b)), sigma0)
-            r, g = residual(sigma)
-            high = bad & (r > 0.0)
-            low = bad & ~high
-            # Illinois: halve the residual of the end kept twice in a row
-            ra = np.where(high & (side > 0.0), 0.5 * ra, ra)
-            rb = np.where(low & (side < 0.0), 0.5 * rb, rb)
-            b, rb = np.where(high, sigma, b), np.where(high, r, rb)
-            a, ra = np.where(low, sigma, a), np.where(low, r, ra)
-            side = np.where(high, 1.0, np.where(low, -1.0, side))
-        return sigma, g, strain - compliance * (sigma - sigma0)
+        sigma_pa = np.array(sigma)
+        return sigma_pa, g, strain - compliance * (sigma_pa - sigma0)
+
+    def _residual(
+        self,
+        sigma: np.ndarray,
+        strain: np.ndarray,
+        temperature_k: np.ndarray,
+        sigma0: np.ndarray,
+        compliance: np.ndarray | float,
+    ) -> tuple[list[float], np.ndarray, list[float]]:
+        """r = sigma - g(sigma) and dr/d sigma per tendon, the network advanced at ``sigma``
+        from its present state (left in :attr:`lin`), and g.
+
+        g = max(0, (eps - s (sigma - sigma0) - X) / C) gives dr/d sigma = 1 + (s + X' + g C') / C
+        where g > 0 and 1 where the wire is slack; X' >= 0 and C' >= 0
+        (:meth:`ThreePhaseHRNN.linearisation_slope_unchecked`), so r increases with sigma.
+        """
+        hrnn = self.hrnn
+        hrnn.advance_slope_unchecked(sigma[:, None], temperature_k)
+        self.lin = c, x = hrnn.linearisation_unchecked()
+        dc, dx = hrnn.linearisation_slope_unchecked()
+        g = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
+        slope = np.where(g > 0.0, 1.0 + (compliance + dx + g * dc) / c, 1.0)
+        return (sigma - g).tolist(), g, slope.tolist()

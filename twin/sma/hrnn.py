@@ -391,6 +391,12 @@ class ThreePhaseHRNN:
         self._state[1] = 1.0
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
         self._dt = np.empty(shape)
+        # advance_slope_unchecked: f_M+(k-1), S_f' and S_r' (then d f_M+/d sigma), and the
+        # stacked (f_M+', f_A f_M+') of linearisation_slope_unchecked
+        self._slope_buffers = (np.empty(shape), np.empty(shape), np.empty(shape))
+        self._slope_sums = np.empty((2, *shape))
+        self._quarter_chi_m = 0.25 * nz.chi_m_per_pa
+        self._slope_kept = False  # whether the last update() kept them (linearisation_slope)
         # z_f/2, chi_a (T - T_f)/2, z_r/2: one tanh for all; the first two are (T - T_f) times
         # (a_f, chi_a/2) in one multiply, the last two give (f_A, f_M+) in one multiply
         self._z = np.empty((3, *shape))
@@ -512,6 +518,7 @@ class ThreePhaseHRNN:
                 f"state = {state!r}; expected 'detwinned', 'austenite', 'twinned' or 'cooled'"
             )
         self.sigma_neuron_pa[...] = s[..., None]
+        self._slope_kept = False
 
     @property
     def state(self) -> ThreePhaseState:
@@ -527,6 +534,7 @@ class ThreePhaseHRNN:
                     f"set_state: {name} has shape {value.shape}; expected {self.f_m.shape}"
                 )
             getattr(self, name)[...] = value
+        self._slope_kept = False
 
     def copy(self) -> ThreePhaseHRNN:
         """An independent network with the same neurons and a copy of the state."""
@@ -536,7 +544,7 @@ class ThreePhaseHRNN:
 
     # -- dynamics ------------------------------------------------------------------------------
 
-    def update(self, stress_pa: Any, temperature_k: Any) -> None:
+    def update(self, stress_pa: Any, temperature_k: Any, *, keep_slope: bool = False) -> None:
         """One step of (3.12)/(3.13) with the thresholds (3.17)/(3.18) taken at f_A(k-1).
 
         sigma_f = sigma_M+/- + a_f (T - T_f) f_A(k-1) and sigma_r = sigma_f - Delta sigma
@@ -551,6 +559,8 @@ class ThreePhaseHRNN:
                 representation None means each neuron's own stress sigma_i(k-1) from the last
                 :meth:`stress` call.
             temperature_k: T(k) [K], scalar or per tendon.
+            keep_slope: Keep how the new state moves with ``stress_pa`` for
+                :meth:`linearisation_slope` (:meth:`advance_slope_unchecked`; the same update).
         """
         t = self._batch_values("temperature_k", temperature_k)[..., None]
         if stress_pa is None:
@@ -561,7 +571,12 @@ class ThreePhaseHRNN:
             s: np.ndarray = self.sigma_neuron_pa
         else:
             s = self._batch_values("stress_pa", stress_pa)[..., None]
-        self.advance_unchecked(s, t)
+        if keep_slope:
+            self.advance_slope_unchecked(s, t)
+            self._slope_kept = True
+        else:
+            self.advance_unchecked(s, t)
+            self._slope_kept = False
 
     def advance_unchecked(self, s: np.ndarray, t: np.ndarray) -> None:
         """The arithmetic of :meth:`update` without its checks (the Twin's hot loop).
@@ -571,7 +586,68 @@ class ThreePhaseHRNN:
                 length-1 neuron axis), already finite.
             t: Temperatures [K], the same layout.
         """
-        _, f_m, f_a, phases, _, z, zf, zr, lead, tail = self._views
+        self._activate(s, t)
+        self._transform()
+
+    def advance_slope_unchecked(self, s: np.ndarray, t: np.ndarray) -> None:
+        """:meth:`advance_unchecked`, keeping how the new f_M+ moves with the stress for
+        :meth:`linearisation_slope_unchecked` (the same f_M+ and f_A, bit for bit).
+
+        With S(z) = (1 + tanh(z/2)) / 2, dS/d sigma = chi_m (1 - tanh^2) / 4 at z_f and z_r
+        (3.12, 3.18). The thesis update gives d f_M+/d sigma = (1 - f_M+(k-1)) S_f' +
+        f_M+(k-1) S_r' (3.12); the rate-independent one S_f' where S_f lifts f_M+(k-1), S_r' where
+        S_r caps it, 0 where f_M+ holds.
+        """
+        f_m, zf, zr = self._views[1], self._views[6], self._views[7]
+        f_prev, d_f, d_r = self._slope_buffers
+        np.copyto(f_prev, f_m)
+        self._activate(s, t)
+        # 1 - tanh^2 at z_f and z_r, then times chi_m / 4
+        _multiply(zf, zf, d_f)
+        _multiply(zr, zr, d_r)
+        _subtract(1.0, d_f, d_f)
+        _subtract(1.0, d_r, d_r)
+        d_f *= self._quarter_chi_m
+        d_r *= self._quarter_chi_m
+        self._transform()
+        if self._rate_independent:  # z holds (S_f, f_A, S_r) now
+            lifted = zf > f_prev
+            capped = f_prev > zr
+            d_f *= lifted
+            d_r *= capped
+            d_f += d_r
+        else:  # S_f' + f_M+(k-1) (S_r' - S_f')
+            d_r -= d_f
+            d_r *= f_prev
+            d_f += d_r
+
+    def linearisation_slope(self) -> tuple[np.ndarray, np.ndarray]:
+        """How :meth:`linearisation` moves with the stress of the last :meth:`update`, which must
+        have kept it (``keep_slope=True``): (dC/d sigma, dX/d sigma) per tendon [1/Pa^2, 1/Pa].
+        """
+        if not self._slope_kept:
+            raise InvalidInput("linearisation_slope needs the last update(..., keep_slope=True)")
+        dc, dx = self.linearisation_slope_unchecked()
+        return np.asarray(dc), np.asarray(dx)
+
+    def linearisation_slope_unchecked(self) -> tuple[np.ndarray, np.ndarray]:
+        """(dC/d sigma, dX/d sigma) of :meth:`linearisation` through the last
+        :meth:`advance_slope_unchecked` [1/Pa^2, 1/Pa], per tendon.
+
+        X = eps_T sum w^2 f_M+ gives dX = eps_T sum w^2 f_M+'; C = ... + (1/E_A - 1/E_M) sum w^2
+        (1 - f_M+) f_A gives dC = -(1/E_A - 1/E_M) sum w^2 f_A f_M+' (3.19, 3.23; f_A does not
+        depend on the stress, 3.13). dX >= 0 and dC >= 0: more stress, more detwinned wire.
+        """
+        d_fm, f_a = self._slope_buffers[1], self._views[2]
+        stacked = self._slope_sums
+        np.copyto(stacked[0], d_fm)
+        _multiply(d_fm, f_a, stacked[1])
+        sums = _einsum("...i,...i->...", self._w2, stacked)
+        return -self._dinv * sums[1], self._eps_t * sums[0]
+
+    def _activate(self, s: np.ndarray, t: np.ndarray) -> None:
+        """z <- (tanh(z_f/2), tanh(z_a/2), tanh(z_r/2)) at stress s and temperature t."""
+        _, _, f_a, _, _, z, zf, zr, lead, _ = self._views
         dt = self._dt
         # (ufuncs with positional outputs: the same arithmetic, less call overhead)
         _subtract(t, self._tf, dt)
@@ -586,6 +662,10 @@ class ThreePhaseHRNN:
         _add(zf, self._half_chi_width, zr)
         # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
         _tanh(z, z)
+
+    def _transform(self) -> None:
+        """The new (f_A, f_M+) from the activations :meth:`_activate` left in z (3.12, 3.13)."""
+        _, f_m, f_a, phases, _, z, zf, zr, _, tail = self._views
         if self._rate_independent:
             # f_M+(k) = min(max(f_M+(k-1), S_f), S_r); S_f <= S_r since sigma_r < sigma_f
             z += 1.0
