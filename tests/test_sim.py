@@ -631,9 +631,9 @@ def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():
     counts: list[int] = []
     last_r: list[list[float]] = []
 
-    def counted(*args):  # type: ignore[no-untyped-def]
+    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
         counts[-1] += 1
-        r, g, slope = evaluate(*args)
+        r, g, slope = evaluate(*args, **kwargs)
         last_r[-1] = r
         return r, g, slope
 
