@@ -176,9 +176,10 @@ def test_ablation_path_through_the_controller_reaches_its_points(tmp_path, ik):
 @pytest.mark.render
 @pytest.mark.xfail(
     strict=False,
-    reason="depends on the CPU's float64 tanh: it passed on an AVX-512 machine with MuJoCo 4.1.0; "
-    "on an AVX2-only CPU with MuJoCo 4.2.0 (2026-12-19) point 6 ends 2.10 mm off, the other seven "
-    "0.09-0.20 mm (7 of 8 reached; docs/decisions.md 2026-12-19, issue 12)",
+    reason="the camera PID loop depends on the plant's last bits: it passed on an AVX-512 machine "
+    "with MuJoCo 4.1.0 and passes on an AVX2-only CPU with MuJoCo 4.2.0 and the Newton load-line "
+    "solve; with the regula falsi solve there point 6 ended 2.10 mm off, the other seven 0.09-0.20 "
+    "mm (docs/decisions.md 2026-12-19, issue 12)",
 )
 def test_default_ablation_path_through_the_cameras_reaches_every_point_within_1_mm(tmp_path):
     # the issue-12 bar: the best controller (pid, docs/controllers.md) through the cameras
