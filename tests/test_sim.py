@@ -645,9 +645,13 @@ def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():
         return solve(*args)
 
     implicit._residual, implicit.update = counted, solved
+    updates0, evaluations0 = implicit.updates, implicit.evaluations
     for k in range(1000):
         t = k * tw.control_period_s
         tw.step(np.array([0.75 * (t < 12), 0.3 * (5 < t < 15), 1.0 * (t > 14), 0.0]))
     assert len(counts) > 2000
     assert max(max(map(abs, r)) for r in last_r) <= STRESS_TOLERANCE_PA
     assert np.mean(counts) < 3.0 and max(counts) <= 10, (np.mean(counts), max(counts))
+    # the solver's own counters (the bench's loop_network_evaluations_per_update) agree
+    assert implicit.updates - updates0 == len(counts)
+    assert implicit.evaluations - evaluations0 == sum(counts)

@@ -139,12 +139,18 @@ class ImplicitSeriesUpdate:
     Attributes:
         lin: ``(C, X)`` of the present state, kept from the update that produced it; call
             :meth:`refresh` after anything else changed the network.
+        updates: :meth:`update` calls so far.
+        evaluations: Network evaluations they took (the predictor's included): the solver's
+            health, ``evaluations / updates`` (``catheter-twin bench``:
+            ``loop_network_evaluations_per_update``).
     """
 
     def __init__(self, hrnn: ThreePhaseHRNN) -> None:
         self.hrnn = hrnn
         self._before = np.empty_like(hrnn.phase_view())
         self.lin = hrnn.linearisation_unchecked()
+        self.updates = 0
+        self.evaluations = 0
 
     def refresh(self) -> tuple[np.ndarray, np.ndarray]:
         """Recompute :attr:`lin` from the network's present state."""
@@ -194,6 +200,7 @@ class ImplicitSeriesUpdate:
             eps - s (sigma - sigma0), the next sub-step's ``strain``.
         """
         hrnn = self.hrnn
+        self.updates += 1
         phases, before = hrnn.phase_view(), self._before
         np.copyto(before, phases)
         r, g, slope = self._residual(sigma0, strain, temperature_k, sigma0, compliance)
@@ -246,6 +253,7 @@ class ImplicitSeriesUpdate:
         (:meth:`ThreePhaseHRNN.linearisation_slope_unchecked`), so r increases with sigma.
         """
         hrnn = self.hrnn
+        self.evaluations += 1
         hrnn.advance_slope_unchecked(sigma[:, None], temperature_k)
         self.lin = c, x = hrnn.linearisation_unchecked()
         dc, dx = hrnn.linearisation_slope_unchecked()

@@ -6,6 +6,8 @@ against 37 us at N = 20 on the 2-core development machine: ``mj_effSolve`` works
 fair physics reference is the loop's own trajectory: the bare ``mj_step`` calls replay the spring
 parameters the loop wrote, chunk by chunk, from the loop's start state (only the ``mj_step`` calls
 are timed, and the replay must end in the loop's state, ``loop_replay_exact``).
+``loop_network_evaluations_per_update`` is the load-line solve's health: HRNN evaluations per
+implicit update in the recording (2.5 with Newton, 9.7 with the regula falsi before it).
 ``loop_cost_over_resting_mj_step`` keeps the first definition (bare steps from the loop's end
 state with the springs frozen, where the chain comes to rest) for comparison, and
 ``loop_cost_over_plain_mj_step`` divides by plain ``mj_step`` on the bare chain (the physics
@@ -109,6 +111,8 @@ def run(quick: bool = False) -> dict[str, float]:
     periods = int(seconds / tw.control_period_s)
     duty = np.array([1.0, 0.0, 0.0, 0.0])
     chunks = _record(tw, periods, duty)
+    solve = tw._implicit  # the recording's load-line solves (the loop is deterministic)
+    evaluations_per_update = solve.evaluations / max(solve.updates, 1)
     rounds = [_round(tw, periods, duty, chunks) for _ in range(REPEATS)]
 
     def median(f: Any) -> float:
@@ -129,4 +133,5 @@ def run(quick: bool = False) -> dict[str, float]:
         "loop_cost_over_mj_step_cpu": median(lambda r: r["loop_cpu"] / r["bare_cpu"]),
         "loop_cost_over_resting_mj_step": median(lambda r: r["loop"] / r["rest"]),
         "loop_replay_exact": min(r["exact"] for r in rounds),
+        "loop_network_evaluations_per_update": evaluations_per_update,
     }

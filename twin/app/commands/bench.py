@@ -59,6 +59,7 @@ TABLE: tuple[tuple[str, str], ...] = (
     ("step_camera_real_time_factor", "thesis step through the cameras at 5 Hz"),
     ("step_camera_realism_real_time_factor", "... with webcam realism"),
     ("hrnn_update_us", "4 tendons x 400 neurons"),
+    ("loop_network_evaluations_per_update", "HRNN evaluations per load-line solve (deterministic)"),
     ("render_ms_per_stereo_frame", "640x480, 4x MSAA, llvmpipe"),
     ("tracker_ms_per_pair", "OpenCV tip tracker"),
     ("camera_loop_real_time_factor", "loop + cameras, no controller"),
