@@ -333,3 +333,50 @@ def trajectory_row(tw) -> dict[str, np.ndarray]:  # type: ignore[no-untyped-def]
         "mean_austenite": np.sum(w2 * tw.hrnn.f_a, axis=-1) / np.sum(w2, axis=-1),
         "f_detwinned": np.asarray(tw.hrnn.f_m)[:, TRAJECTORY_NEURONS].copy(),
     }
+
+
+def numpy_advance(net: ThreePhaseHRNN, s: np.ndarray, t: np.ndarray, keep_slope: bool) -> None:
+    """The three-phase update as numpy ufuncs over whole arrays (the form
+    :mod:`twin.sma.hrnn_kernel` replaced, commit 6b3ee45): ``net``'s (f_A, f_M+) advanced in place
+    at stress ``s`` and temperature ``t`` (the layouts of ``advance_unchecked``), with
+    ``keep_slope`` d f_M+ / d s written where ``linearisation_slope_unchecked`` reads it."""
+    nz = net.neurons
+    f_m, f_a = net.f_m, net.f_a
+    half_chi_m, half_chi_a = 0.5 * nz.chi_m_per_pa, 0.5 * nz.chi_a_per_k
+    half_chi_width = 0.5 * (nz.chi_m_per_pa * nz.width_pa)
+    quarter_chi_m = 0.25 * nz.chi_m_per_pa
+    f_prev = f_m.copy()
+    dt = t - nz.temperature_f_k
+    zf = dt * nz.slope_pa_k
+    za = dt * np.full(f_m.shape, half_chi_a)
+    zf *= f_a
+    zf += nz.sigma_twinned_pa
+    zf = s - zf
+    zf *= half_chi_m
+    zr = zf + half_chi_width
+    zf, za, zr = np.tanh(zf), np.tanh(za), np.tanh(zr)
+    d_f = 1.0 - zf * zf
+    d_r = 1.0 - zr * zr
+    d_f *= quarter_chi_m
+    d_r *= quarter_chi_m
+    if nz.update_rule == "rate_independent":
+        s_f, s_r = (zf + 1.0) * 0.5, (zr + 1.0) * 0.5
+        f_a[...] = (za + 1.0) * 0.5
+        np.maximum(f_m, s_f, out=f_m)
+        np.minimum(f_m, s_r, out=f_m)
+        d_f *= s_f > f_prev
+        d_r *= f_prev > s_r
+        d_f += d_r
+    else:
+        zr -= zf
+        zr *= f_prev
+        zr += zf
+        f_a[...] = (za + 1.0) * 0.5
+        f_m[...] = (zr + 1.0) * 0.5
+        np.minimum(f_m, 1.0, out=f_m)
+        np.maximum(f_m, 0.0, out=f_m)
+        d_r -= d_f
+        d_r *= f_prev
+        d_f += d_r
+    if keep_slope:
+        net._d_f_m[...] = d_f

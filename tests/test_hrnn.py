@@ -457,6 +457,107 @@ def test_the_kept_stress_slope_is_the_derivative_of_the_linearisation(
         assert np.all(got >= 0.0)  # more stress, more detwinned: C and X only grow
 
 
+@FAST
+@given(
+    seed=st.integers(0, 10_000),
+    rule=st.sampled_from(UPDATE_RULES),
+    fixed=st.booleans(),
+    steps=st.lists(
+        st.tuples(st.integers(0, 2), st.floats(0.0, 3e8), st.floats(C0 + 10, C0 + 90)),
+        min_size=1,
+        max_size=8,
+    ),
+)
+def test_a_tendon_view_advances_its_tendon_bit_for_bit_as_a_whole_update(seed, rule, fixed, steps):
+    """Advancing tendon i through :meth:`ThreePhaseHRNN.tendon_views` gives tendon i exactly the
+    state, linearisation and slope that advancing the whole network at the same inputs gives
+    it, and leaves the other tendons alone (the coupling's corrector relies on both)."""
+    neurons = random_neurons(seed, n=25, batch=(3,)).replace(update_rule=rule)
+    if fixed:
+        neurons = neurons.replace(
+            fixed_detwinned_weight=np.array([0.1, 0.0, 0.2]), fixed_austenite_weight=np.array(0.15)
+        )
+    whole, split = ThreePhaseHRNN(neurons), ThreePhaseHRNN(neurons)
+    for net in (whole, split):
+        net.reset(C0 + 24.0, state="detwinned", detwinned_fraction=0.6)
+    views = split.tendon_views()
+    assert [v.batch_shape for v in views] == [(), (), ()]
+    stress, temp = np.full(3, 5e7), np.full(3, C0 + 24.0)
+    for i, s, t in steps:
+        stress[i], temp[i] = s, t
+        others = [k for k in range(3) if k != i]
+        kept = split.f_m[others].copy(), split.f_a[others].copy()
+        whole.advance_slope_unchecked(stress[:, None], temp[:, None])
+        views[i].advance_slope_unchecked(s, temp[i : i + 1])
+        # tendon i as the whole update left it; the others as they were
+        assert np.array_equal(split.f_m[i], whole.f_m[i])
+        assert np.array_equal(split.f_a[i], whole.f_a[i])
+        assert np.array_equal(split.f_m[others], kept[0])
+        assert np.array_equal(split.f_a[others], kept[1])
+        for got, want in zip(
+            (*views[i].linearisation_unchecked(), *views[i].linearisation_slope_unchecked()),
+            (*whole.linearisation_unchecked(), *whole.linearisation_slope_unchecked()),
+            strict=True,
+        ):
+            assert np.asarray(got).shape == () and got == want[i]
+        # bring the other tendons level again (the next step may pick any)
+        whole.set_state(split.state)
+
+
+@FAST
+@given(
+    seed=st.integers(0, 10_000),
+    rule=st.sampled_from(UPDATE_RULES),
+    batch=st.sampled_from([(), (1,), (4,)]),
+    per_neuron=st.booleans(),
+    steps=st.lists(
+        st.tuples(st.floats(-1e9, 1e10), st.floats(1.0, 2000.0), st.booleans()),
+        min_size=1,
+        max_size=10,
+    ),
+)
+@example(seed=0, rule="thesis", batch=(4,), per_neuron=False, steps=[(3e8, C0 + 90, True)])
+@example(
+    seed=3,
+    rule="rate_independent",
+    batch=(4,),
+    per_neuron=False,
+    steps=[(1.5e8, C0 + 60, False), (1.5e8, C0 + 60, True), (2e7, C0 + 30, True)] * 2,
+)
+def test_the_compiled_update_is_the_numpy_update_bit_for_bit(seed, rule, batch, per_neuron, steps):
+    """twin.sma.hrnn_kernel against the numpy ufunc form it replaced (reference_models): the
+    same f_M+, f_A and stress slope, bit for bit, for one network and a batch, per-tendon or
+    per-neuron stresses (the parallel representation's layout), inputs deep in saturation and
+    in the sigmoids' flanks."""
+    from reference_models import numpy_advance
+
+    neurons = random_neurons(seed, n=40, batch=batch).replace(update_rule=rule)
+    compiled, reference = ThreePhaseHRNN(neurons), ThreePhaseHRNN(neurons)
+    for net in (compiled, reference):
+        net.reset(C0 + 24.0, state="detwinned", detwinned_fraction=0.4)
+    rng = np.random.default_rng(seed)
+    layout = batch + ((40,) if per_neuron else (1,))
+    # one spread for the whole run, so that a repeated step repeats its input exactly (the
+    # rate-independent clamps' equality cases)
+    s_spread, t_spread = rng.uniform(0.5, 1.5, layout), rng.uniform(0.95, 1.05, batch + (1,))
+    for stress, temp, keep in steps:
+        s, t = stress * s_spread, temp * t_spread
+        if keep:
+            compiled.advance_slope_unchecked(s, t)
+        else:
+            compiled.advance_unchecked(s, t)
+        numpy_advance(reference, s, t, keep)
+        assert np.array_equal(compiled.f_m, reference.f_m)
+        assert np.array_equal(compiled.f_a, reference.f_a)
+        if keep:
+            assert np.array_equal(compiled._d_f_m, reference._d_f_m)
+
+
+def test_tendon_views_need_one_tendon_axis():
+    with pytest.raises(InvalidInput, match="tendon_views: needs one tendon axis"):
+        ThreePhaseHRNN(random_neurons(1)).tendon_views()
+
+
 def test_a_slope_not_kept_by_the_last_update_is_refused():
     net = ThreePhaseHRNN(random_neurons(1))
     with pytest.raises(InvalidInput, match="keep_slope"):

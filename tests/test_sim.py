@@ -627,25 +627,37 @@ def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():
     the Illinois regula falsi it replaced needed 9.7: docs/decisions.md 2026-12-19)."""
     tw = Twin(PARAMS, seed=0)
     implicit = tw._implicit
-    evaluate = implicit._residual
+    evaluate, correct = implicit._residual, implicit._correct
     counts: list[int] = []
+    tendons: list[int] = []
     last_r: list[list[float]] = []
 
     def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
         counts[-1] += 1
+        tendons[-1] += 4
         r, g, slope = evaluate(*args, **kwargs)
         last_r[-1] = r
         return r, g, slope
+
+    def corrected(moved, sigma, strain, temperature, sigma0, compliance, r, g, slope):  # type: ignore[no-untyped-def]
+        # a round re-evaluates the tendons still off the tolerance, and only those
+        assert moved == [i for i, r_i in enumerate(r) if abs(r_i) > STRESS_TOLERANCE_PA]
+        counts[-1] += 1
+        tendons[-1] += len(moved)
+        correct(moved, sigma, strain, temperature, sigma0, compliance, r, g, slope)
+        last_r[-1] = r
 
     solve = implicit.update
 
     def solved(*args):  # type: ignore[no-untyped-def]
         counts.append(0)
+        tendons.append(0)
         last_r.append([])
         return solve(*args)
 
-    implicit._residual, implicit.update = counted, solved
+    implicit._residual, implicit._correct, implicit.update = counted, corrected, solved
     updates0, evaluations0 = implicit.updates, implicit.evaluations
+    tendon_evaluations0 = implicit.tendon_evaluations
     for k in range(1000):
         t = k * tw.control_period_s
         tw.step(np.array([0.75 * (t < 12), 0.3 * (5 < t < 15), 1.0 * (t > 14), 0.0]))
@@ -655,3 +667,6 @@ def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():
     # the solver's own counters (the bench's loop_network_evaluations_per_update) agree
     assert implicit.updates - updates0 == len(counts)
     assert implicit.evaluations - evaluations0 == sum(counts)
+    assert implicit.tendon_evaluations - tendon_evaluations0 == sum(tendons)
+    # the corrector rounds touch one or two tendons, not four (measured 6.7 of 10.2 per update)
+    assert np.mean(tendons) < 0.7 * 4 * np.mean(counts), (np.mean(tendons), np.mean(counts))

@@ -140,9 +140,12 @@ class ImplicitSeriesUpdate:
         lin: ``(C, X)`` of the present state, kept from the update that produced it; call
             :meth:`refresh` after anything else changed the network.
         updates: :meth:`update` calls so far.
-        evaluations: Network evaluations they took (the predictor's included): the solver's
-            health, ``evaluations / updates`` (``catheter-twin bench``:
+        evaluations: Network evaluations they took (the predictor's included; a corrector
+            round counts once however many tendons it re-evaluates): the solver's health,
+            ``evaluations / updates`` (``catheter-twin bench``:
             ``loop_network_evaluations_per_update``).
+        tendon_evaluations: Single-tendon evaluations they took (the predictor counts every
+            tendon; a corrector round only the tendons still off the tolerance).
     """
 
     def __init__(self, hrnn: ThreePhaseHRNN) -> None:
@@ -151,6 +154,18 @@ class ImplicitSeriesUpdate:
         self.lin = hrnn.linearisation_unchecked()
         self.updates = 0
         self.evaluations = 0
+        self.tendon_evaluations = 0
+        # the corrector re-evaluates only the tendons still off the tolerance, each through its
+        # view of the network (the others' states and results are those of the last round)
+        if len(hrnn.batch_shape) == 1:
+            self._tendons = hrnn.tendon_views()
+            self._stress_rows = np.zeros((len(self._tendons), 1))  # each tendon's (1, 1) input
+            self._tendon_inputs = [
+                (view.phase_view(), self._before[:, i], self._stress_rows[i : i + 1])
+                for i, view in enumerate(self._tendons)
+            ]
+        else:
+            self._tendons = ()
 
     def refresh(self) -> tuple[np.ndarray, np.ndarray]:
         """Recompute :attr:`lin` from the network's present state."""
@@ -212,9 +227,11 @@ class ImplicitSeriesUpdate:
         lo, hi, lo_seen = [0.0] * n, [math.inf] * n, [False] * n
         width_1, width_2 = [math.inf] * n, [math.inf] * n  # the bracket one and two moves ago
         for _ in range(CORRECTOR_ITERATIONS):
+            moved = []
             for i, (s_i, r_i, d_i) in enumerate(zip(sigma, r, slope, strict=True)):
                 if abs(r_i) <= STRESS_TOLERANCE_PA:
                     continue
+                moved.append(i)
                 if r_i < 0.0:
                     lo[i], lo_seen[i] = max(lo[i], s_i), True
                 else:
@@ -230,12 +247,52 @@ class ImplicitSeriesUpdate:
                 elif step <= 0.0:  # above the root, nothing seen below: g(sigma) in [0, sigma)
                     step = s_i - r_i
                 sigma[i] = step
-            np.copyto(phases, before)
-            r, g, slope = self._residual(np.array(sigma), strain, temperature_k, sigma0, compliance)
+            if self._tendons:
+                self._correct(moved, sigma, strain, temperature_k, sigma0, compliance, r, g, slope)
+            else:
+                np.copyto(phases, before)
+                r, g, slope = self._residual(
+                    np.array(sigma), strain, temperature_k, sigma0, compliance
+                )
             if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
                 break
         sigma_pa = np.array(sigma)
         return sigma_pa, g, strain - compliance * (sigma_pa - sigma0)
+
+    def _correct(
+        self,
+        moved: list[int],
+        sigma: list[float],
+        strain: np.ndarray,
+        temperature_k: np.ndarray,
+        sigma0: np.ndarray,
+        compliance: np.ndarray | float,
+        r: list[float],
+        g: np.ndarray,
+        slope: list[float],
+    ) -> None:
+        """One corrector round: :meth:`_residual` for the ``moved`` tendons alone, each from the
+        update's start state at its new ``sigma``, written into ``r``, ``g``, ``slope`` and
+        :attr:`lin` (the other tendons keep the last round's: the same numbers, since their
+        inputs did not change)."""
+        self.evaluations += 1
+        self.tendon_evaluations += len(moved)
+        c_all, x_all = self.lin
+        for i in moved:
+            net = self._tendons[i]
+            phases, before, stress_row = self._tendon_inputs[i]
+            np.copyto(phases, before)
+            s_i = stress_row[0, 0] = sigma[i]
+            net.advance_slope_unchecked(stress_row, temperature_k[i : i + 1])
+            c, x = net.linearisation_unchecked()
+            dc, dx = net.linearisation_slope_unchecked()
+            s = compliance if isinstance(compliance, float) else compliance[i]
+            # the arithmetic of _residual in one tendon's float64 numbers
+            g_i = max((strain[i] - s * (s_i - sigma0[i]) - x) / c, 0.0)
+            slope[i] = float(1.0 + (s + dx + g_i * dc) / c) if g_i > 0.0 else 1.0
+            r[i] = float(s_i - g_i)
+            g[i] = g_i
+            c_all[i], x_all[i] = c, x
 
     def _residual(
         self,
@@ -254,6 +311,7 @@ class ImplicitSeriesUpdate:
         """
         hrnn = self.hrnn
         self.evaluations += 1
+        self.tendon_evaluations += len(sigma)
         hrnn.advance_slope_unchecked(sigma[:, None], temperature_k)
         self.lin = c, x = hrnn.linearisation_unchecked()
         dc, dx = hrnn.linearisation_slope_unchecked()

@@ -39,6 +39,8 @@ import numpy as np
 from scipy.special import expit
 
 from twin.errors import DataFileError, InvalidInput, InvalidParameter
+from twin.sma.hrnn_kernel import activate as _activate_kernel
+from twin.sma.hrnn_kernel import transform as _transform_kernel
 
 __all__ = [
     "HRNN_SCHEMA",
@@ -78,8 +80,7 @@ UPDATE_RULES: tuple[str, ...] = ("thesis", "rate_independent")
 """The f_M+ updates a neuron set may use (:attr:`ThreePhaseNeurons.update_rule`)."""
 # the hot loop's ufuncs, looked up once; einsum's C core without its Python wrapper (the same
 # computation: np.einsum hands the call to it when optimize is off) where numpy exposes it
-_add, _subtract, _multiply, _tanh = np.add, np.subtract, np.multiply, np.tanh
-_minimum, _maximum = np.minimum, np.maximum
+_subtract, _multiply, _tanh = np.subtract, np.multiply, np.tanh
 try:
     from numpy._core.multiarray import c_einsum as _einsum
 except ImportError:  # pragma: no cover - other numpy layouts
@@ -93,6 +94,20 @@ _SCALAR_FIELDS = (
     "e_martensite_pa",
     "transformation_strain",
 )
+
+
+def _as_rows(value: Any) -> np.ndarray:
+    """A stress or temperature in the kernel's 2-d layout: a number as (1, 1), a 1-d array (one
+    network: its per-neuron values, or one value) as one row, a (tendons, 1 or neurons) array
+    as it is."""
+    if type(value) is np.ndarray and value.ndim == 2:  # the hot loop's layout
+        return value
+    if isinstance(value, float):
+        return np.full((1, 1), value)
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 2:
+        return arr
+    return arr.reshape(1, -1)
 
 
 def _finite_array(name: str, value: Any) -> np.ndarray:
@@ -390,17 +405,16 @@ class ThreePhaseHRNN:
         self._state = np.zeros((3, *shape))
         self._state[1] = 1.0
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
-        self._dt = np.empty(shape)
-        # advance_slope_unchecked: f_M+(k-1), S_f' and S_r' (then d f_M+/d sigma), and the
-        # stacked (f_M+', f_A f_M+') of linearisation_slope_unchecked
-        self._slope_buffers = (np.empty(shape), np.empty(shape), np.empty(shape))
+        # advance_slope_unchecked's d f_M+/d sigma, and the stacked (f_M+', f_A f_M+') of
+        # linearisation_slope_unchecked
+        self._d_f_m = np.zeros(shape)
         self._slope_sums = np.empty((2, *shape))
         self._quarter_chi_m = 0.25 * nz.chi_m_per_pa
         self._slope_kept = False  # whether the last update() kept them (linearisation_slope)
-        # z_f/2, chi_a (T - T_f)/2, z_r/2: one tanh for all; the first two are (T - T_f) times
-        # (a_f, chi_a/2) in one multiply, the last two give (f_A, f_M+) in one multiply
-        self._z = np.empty((3, *shape))
-        self._slope_half_chi_a = np.stack([self._af, np.full(shape, self._half_chi_a)])
+        self._z = np.empty((3, *shape))  # z_f/2, z_a/2, z_r/2, then their tanh
+        # the half-activations off saturation and their places, for one tanh call
+        self._unsaturated = np.empty(self._z.size)
+        self._where = np.empty(self._z.size, dtype=np.int64)
         # Without a fixed M+ neuron, (X, C) = (eps_T S_fm, c_const + dinv S_xa) is one multiply
         # and one add on the stacked sums (the same roundings: the added zero changes nothing).
         self._lin_affine: tuple[np.ndarray, np.ndarray] | None = None
@@ -416,9 +430,16 @@ class ThreePhaseHRNN:
 
     def _bind_views(self) -> None:
         """Views of the buffers used by the hot loop, looked up once (rebuilt on unpickling)."""
-        state, z = self._state, self._z
-        # state, f_M+, f_A, (f_A, f_M+), (f_M+, x_A), z, z_f, z_r, (z_f, z_a), (z_a, z_r)
-        self._views = (state, state[1], state[0], state[:2], state[1:], z, z[0], z[2], z[:2], z[1:])
+        state = self._state
+        # state, f_M+, f_A, (f_A, f_M+), (f_M+, x_A)
+        self._views = (state, state[1], state[0], state[:2], state[1:])
+        # the kernel's arrays, (tendons, neurons) also for one network
+        n = self._state.shape[-1]
+        arrays = (state[0], state[1], self._tf, self._af, self._s0, self._half_chi_width)
+        z = self._z
+        self._kernel_arrays = tuple(
+            a.reshape(-1, n) for a in (*arrays, self._d_f_m, z[0], z[1], z[2])
+        )
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
@@ -542,6 +563,54 @@ class ThreePhaseHRNN:
         other.set_state(self.state)
         return other
 
+    def tendon_views(self) -> tuple[ThreePhaseHRNN, ...]:
+        """One single-tendon network per tendon, sharing this network's state and buffers.
+
+        Advancing view i (the hot-loop methods: :meth:`advance_slope_unchecked`,
+        :meth:`linearisation_unchecked`, ...) advances tendon i of this network and leaves the
+        others alone, with the arithmetic of a whole update (element-wise, and each tendon's sums
+        over the same neurons in the same order: bit for bit, ``tests/test_hrnn.py``). A solver
+        can so re-evaluate only the tendons it has not converged yet
+        (:class:`twin.sma.coupling.ImplicitSeriesUpdate`). A view's ``neurons`` are tendon i's.
+        """
+        if len(self._batch) != 1:
+            raise InvalidInput(
+                f"tendon_views: needs one tendon axis; this network's tendon shape is {self._batch}"
+            )
+        return tuple(self._tendon_view(i) for i in range(self._batch[0]))
+
+    def _tendon_view(self, i: int) -> ThreePhaseHRNN:
+        view = object.__new__(ThreePhaseHRNN)
+        view.__dict__.update(self.__dict__)
+        nz = self.neurons
+        fields: dict[str, Any] = {n: getattr(nz, n)[i] for n in _ARRAY_FIELDS}
+        for n in _BATCH_FIELDS:
+            value = getattr(nz, n)
+            fields[n] = value if value.ndim == 0 else value[i]
+        fields.update({n: getattr(nz, n) for n in _SCALAR_FIELDS})
+        view.neurons = ThreePhaseNeurons(**fields, update_rule=nz.update_rule)
+        view._batch = ()
+        # tendon axis first
+        for name in ("_tf", "_af", "_s0", "_chi_width", "_half_chi_width", "_w2", "_c_const"):
+            setattr(view, name, getattr(self, name)[i])
+        for name in ("_wd2", "_wa2"):
+            value = getattr(self, name)
+            setattr(view, name, value if np.ndim(value) == 0 else value[i])
+        view.sigma_neuron_pa = self.sigma_neuron_pa[i]
+        view._d_f_m = self._d_f_m[i]
+        # a stacking axis, then the tendon axis
+        size = self._z[:, i].size
+        view._unsaturated = self._unsaturated[i * size : (i + 1) * size]
+        view._where = self._where[i * size : (i + 1) * size]
+        for name in ("_state", "_slope_sums", "_z"):
+            setattr(view, name, getattr(self, name)[:, i])
+        if self._lin_affine is not None:
+            scale, offset = self._lin_affine
+            view._lin_affine = (scale[:, i], offset[:, i])
+        view._slope_kept = False
+        view._bind_views()
+        return view
+
     # -- dynamics ------------------------------------------------------------------------------
 
     def update(self, stress_pa: Any, temperature_k: Any, *, keep_slope: bool = False) -> None:
@@ -578,18 +647,18 @@ class ThreePhaseHRNN:
             self.advance_unchecked(s, t)
             self._slope_kept = False
 
-    def advance_unchecked(self, s: np.ndarray, t: np.ndarray) -> None:
-        """The arithmetic of :meth:`update` without its checks (the Twin's hot loop).
+    def advance_unchecked(self, s: Any, t: Any) -> None:
+        """The arithmetic of :meth:`update` without its checks (the Twin's hot loop), in
+        :func:`twin.sma.hrnn_kernel.advance` (3.12, 3.13, 3.17, 3.18).
 
         Args:
             s: Stresses [Pa] broadcastable to the neuron shape (tendon axis first, then a
-                length-1 neuron axis), already finite.
-            t: Temperatures [K], the same layout.
+                length-1 neuron axis), already finite; a float for one network.
+            t: Temperatures [K], the same layout (a length-1 neuron axis).
         """
-        self._activate(s, t)
-        self._transform()
+        self._advance(s, t, False)
 
-    def advance_slope_unchecked(self, s: np.ndarray, t: np.ndarray) -> None:
+    def advance_slope_unchecked(self, s: Any, t: Any) -> None:
         """:meth:`advance_unchecked`, keeping how the new f_M+ moves with the stress for
         :meth:`linearisation_slope_unchecked` (the same f_M+ and f_A, bit for bit).
 
@@ -598,28 +667,23 @@ class ThreePhaseHRNN:
         f_M+(k-1) S_r' (3.12); the rate-independent one S_f' where S_f lifts f_M+(k-1), S_r' where
         S_r caps it, 0 where f_M+ holds.
         """
-        f_m, zf, zr = self._views[1], self._views[6], self._views[7]
-        f_prev, d_f, d_r = self._slope_buffers
-        np.copyto(f_prev, f_m)
-        self._activate(s, t)
-        # 1 - tanh^2 at z_f and z_r, then times chi_m / 4
-        _multiply(zf, zf, d_f)
-        _multiply(zr, zr, d_r)
-        _subtract(1.0, d_f, d_f)
-        _subtract(1.0, d_r, d_r)
-        d_f *= self._quarter_chi_m
-        d_r *= self._quarter_chi_m
-        self._transform()
-        if self._rate_independent:  # z holds (S_f, f_A, S_r) now
-            lifted = zf > f_prev
-            capped = f_prev > zr
-            d_f *= lifted
-            d_r *= capped
-            d_f += d_r
-        else:  # S_f' + f_M+(k-1) (S_r' - S_f')
-            d_r -= d_f
-            d_r *= f_prev
-            d_f += d_r
+        self._advance(s, t, True)
+
+    def _advance(self, s: Any, t: Any, keep_slope: bool) -> None:
+        f_a, f_m, tf, af, s0, hcw, d_f_m, z_f, z_a, z_r = self._kernel_arrays
+        unsaturated, where = self._unsaturated, self._where
+        m = _activate_kernel(
+            _as_rows(s), _as_rows(t), f_a, tf, af, s0, hcw, self._half_chi_m, self._half_chi_a,
+            z_f, z_a, z_r, unsaturated, where,
+        )  # fmt: skip
+        # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost;
+        # numpy's tanh on the half-activations off saturation only (about half of them)
+        off = unsaturated[:m]
+        _tanh(off, off)
+        _transform_kernel(
+            z_f, z_a, z_r, f_a, f_m, self._quarter_chi_m, self._rate_independent, keep_slope,
+            d_f_m, unsaturated, where, m,
+        )  # fmt: skip
 
     def linearisation_slope(self) -> tuple[np.ndarray, np.ndarray]:
         """How :meth:`linearisation` moves with the stress of the last :meth:`update`, which must
@@ -638,51 +702,12 @@ class ThreePhaseHRNN:
         (1 - f_M+) f_A gives dC = -(1/E_A - 1/E_M) sum w^2 f_A f_M+' (3.19, 3.23; f_A does not
         depend on the stress, 3.13). dX >= 0 and dC >= 0: more stress, more detwinned wire.
         """
-        d_fm, f_a = self._slope_buffers[1], self._views[2]
+        d_fm, f_a = self._d_f_m, self._views[2]
         stacked = self._slope_sums
         np.copyto(stacked[0], d_fm)
         _multiply(d_fm, f_a, stacked[1])
         sums = _einsum("...i,...i->...", self._w2, stacked)
         return -self._dinv * sums[1], self._eps_t * sums[0]
-
-    def _activate(self, s: np.ndarray, t: np.ndarray) -> None:
-        """z <- (tanh(z_f/2), tanh(z_a/2), tanh(z_r/2)) at stress s and temperature t."""
-        _, _, f_a, _, _, z, zf, zr, lead, _ = self._views
-        dt = self._dt
-        # (ufuncs with positional outputs: the same arithmetic, less call overhead)
-        _subtract(t, self._tf, dt)
-        # a_f (T - T_f) and z_a/2 = chi_a (T - T_f) / 2   (3.17; 3.13 with T_r = T_f)
-        _multiply(dt, self._slope_half_chi_a, lead)
-        # sigma_f = s0 + a_f (T - T_f) f_A(k-1)   (3.17)
-        zf *= f_a
-        zf += self._s0
-        # z_f/2 = chi_m (sigma - sigma_f) / 2; z_r/2 = z_f/2 + chi_m Delta sigma / 2   (3.12, 3.18)
-        _subtract(s, zf, zf)
-        zf *= self._half_chi_m
-        _add(zf, self._half_chi_width, zr)
-        # S(z) = (1 + tanh(z/2)) / 2: exact in [0, 1], no overflow, a third of expit's cost
-        _tanh(z, z)
-
-    def _transform(self) -> None:
-        """The new (f_A, f_M+) from the activations :meth:`_activate` left in z (3.12, 3.13)."""
-        _, f_m, f_a, phases, _, z, zf, zr, _, tail = self._views
-        if self._rate_independent:
-            # f_M+(k) = min(max(f_M+(k-1), S_f), S_r); S_f <= S_r since sigma_r < sigma_f
-            z += 1.0
-            z *= 0.5
-            f_a[...] = z[1]
-            _maximum(f_m, zf, out=f_m)
-            _minimum(f_m, zr, out=f_m)
-            return
-        # f_M+(k) = S_f + f_M+(k-1) (S_r - S_f) = (1 + t_f + f_M+(k-1) (t_r - t_f)) / 2
-        zr -= zf
-        zr *= f_m
-        zr += zf
-        # f_A(k) = (1 + t_a) / 2 and f_M+(k) = (1 + (...)) / 2 together
-        tail += 1.0
-        _multiply(tail, 0.5, phases)
-        _minimum(f_m, 1.0, out=f_m)
-        _maximum(f_m, 0.0, out=f_m)
 
     # -- outputs -------------------------------------------------------------------------------
 
