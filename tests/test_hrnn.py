@@ -551,6 +551,15 @@ def test_the_compiled_update_is_the_numpy_update_bit_for_bit(seed, rule, batch, 
         assert np.array_equal(compiled.f_a, reference.f_a)
         if keep:
             assert np.array_equal(compiled._d_f_m, reference._d_f_m)
+            # C, X and their stress slopes from the one weighted sum the update prepared
+            c, x, dc, dx = compiled.linearisation_with_slope_unchecked()
+            want_c, want_x = reference.linearisation_unchecked()
+            w2, d_fm = neurons.weight**2, reference._d_f_m
+            want_dx = neurons.transformation_strain * np.einsum("...i,...i->...", w2, d_fm)
+            inv = 1.0 / neurons.e_austenite_pa - 1.0 / neurons.e_martensite_pa
+            want_dc = -inv * np.einsum("...i,...i->...", w2, d_fm * reference.f_a)
+            for got, want in ((c, want_c), (x, want_x), (dc, want_dc), (dx, want_dx)):
+                assert np.array_equal(got, want)
 
 
 def test_tendon_views_need_one_tendon_axis():

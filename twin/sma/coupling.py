@@ -73,9 +73,31 @@ def structure_compliance(
     k = np.asarray(tendon_stiffness_n_m, dtype=float)
     kh = np.sqrt(k)
     pk = p * kh
-    inner = np.eye(len(k)) + kh[:, None] * pk
-    m = np.diag(p - pk @ np.linalg.solve(inner, pk.T))
+    inner = kh[:, None] * pk
+    inner += _identity(len(k))
+    m = (p - pk @ _solve(inner, pk.T)).diagonal()
     return m / (1.0 - k * m) * (area_m2 / length_m)
+
+
+def _identity(n: int) -> np.ndarray:
+    eye = _IDENTITIES.get(n)
+    if eye is None:
+        eye = _IDENTITIES[n] = np.eye(n)
+        eye.setflags(write=False)
+    return eye
+
+
+_IDENTITIES: dict[int, np.ndarray] = {}
+
+try:  # np.linalg.solve's LAPACK gufunc without its Python wrapper (two thirds of its cost);
+    # I + K^1/2 P K^1/2 is symmetric positive definite, never singular
+    from numpy.linalg import _umath_linalg
+
+    def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return _umath_linalg.solve(a, b, signature="dd->d")  # type: ignore[no-any-return]
+
+except ImportError:  # pragma: no cover - other numpy layouts
+    _solve = np.linalg.solve
 
 
 def scattered_neurons(
@@ -284,14 +306,12 @@ class ImplicitSeriesUpdate:
             np.copyto(phases, before)
             s_i = stress_row[0, 0] = sigma[i]
             net.advance_slope_unchecked(stress_row, temperature_k[i : i + 1])
-            c, x = net.linearisation_unchecked()
-            dc, dx = net.linearisation_slope_unchecked()
-            s = compliance if isinstance(compliance, float) else compliance[i]
-            # the arithmetic of _residual in one tendon's float64 numbers
-            g_i = max((strain[i] - s * (s_i - sigma0[i]) - x) / c, 0.0)
-            slope[i] = float(1.0 + (s + dx + g_i * dc) / c) if g_i > 0.0 else 1.0
-            r[i] = float(s_i - g_i)
-            g[i] = g_i
+            c, x, dc, dx = net.linearisation_with_slope_unchecked()
+            s = compliance if isinstance(compliance, float) else float(compliance[i])
+            r[i], g[i], slope[i] = _on_load_line(
+                float(strain[i]), s, s_i, float(sigma0[i]), float(c), float(x), float(dc),
+                float(dx),
+            )  # fmt: skip
             c_all[i], x_all[i] = c, x
 
     def _residual(
@@ -313,8 +333,34 @@ class ImplicitSeriesUpdate:
         self.evaluations += 1
         self.tendon_evaluations += len(sigma)
         hrnn.advance_slope_unchecked(sigma[:, None], temperature_k)
-        self.lin = c, x = hrnn.linearisation_unchecked()
-        dc, dx = hrnn.linearisation_slope_unchecked()
-        g = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
-        slope = np.where(g > 0.0, 1.0 + (compliance + dx + g * dc) / c, 1.0)
-        return (sigma - g).tolist(), g, slope.tolist()
+        c, x, dc, dx = hrnn.linearisation_with_slope_unchecked()
+        self.lin = c, x
+        n = len(sigma)
+        s_all = [compliance] * n if isinstance(compliance, float) else compliance.tolist()
+        r, g, slope = [], [], []
+        for values in zip(
+            strain.tolist(), s_all, sigma.tolist(), sigma0.tolist(), c.tolist(), x.tolist(),
+            dc.tolist(), dx.tolist(), strict=True,
+        ):  # fmt: skip
+            r_i, g_i, slope_i = _on_load_line(*values)
+            r.append(r_i)
+            g.append(g_i)
+            slope.append(slope_i)
+        return r, np.array(g), slope
+
+
+def _on_load_line(
+    strain: float,
+    compliance: float,
+    sigma: float,
+    sigma0: float,
+    c: float,
+    x: float,
+    dc: float,
+    dx: float,
+) -> tuple[float, float, float]:
+    """One tendon's r = sigma - g(sigma), g = max(0, (eps - s (sigma - sigma0) - X) / C) and
+    dr/d sigma = 1 + (s + X' + g C') / C where g > 0 (1 where the wire is slack), in float64."""
+    g = max((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
+    slope = 1.0 + (compliance + dx + g * dc) / c if g > 0.0 else 1.0
+    return sigma - g, g, slope

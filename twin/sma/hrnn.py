@@ -400,15 +400,14 @@ class ThreePhaseHRNN:
             + self._wd2 * self._inv_em
             + self._wa2 * (self._inv_em + self._dinv)
         )
-        # One buffer (f_A, f_M+, x_A), x_A derived (written by linearisation), so the hot loop
-        # saves/restores both phases with one copy and sums w^2 f_M+, w^2 x_A with one einsum.
-        self._state = np.zeros((3, *shape))
+        # One buffer (f_A, f_M+, x_A, f_M+', f_A f_M+'): the state, then x_A (written by the
+        # linearisation) and the stress slope f_M+' = d f_M+/d sigma of advance_slope_unchecked
+        # with its product (for the slope's sums), so the hot loop saves/restores both phases
+        # with one copy and sums w^2 times (f_M+, x_A[, f_M+', f_A f_M+']) with one einsum.
+        self._state = np.zeros((5, *shape))
         self._state[1] = 1.0
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
-        # advance_slope_unchecked's d f_M+/d sigma, and the stacked (f_M+', f_A f_M+') of
-        # linearisation_slope_unchecked
-        self._d_f_m = np.zeros(shape)
-        self._slope_sums = np.empty((2, *shape))
+        self._d_f_m = self._state[3]
         self._quarter_chi_m = 0.25 * nz.chi_m_per_pa
         self._slope_kept = False  # whether the last update() kept them (linearisation_slope)
         self._z = np.empty((3, *shape))  # z_f/2, z_a/2, z_r/2, then their tanh
@@ -431,14 +430,15 @@ class ThreePhaseHRNN:
     def _bind_views(self) -> None:
         """Views of the buffers used by the hot loop, looked up once (rebuilt on unpickling)."""
         state = self._state
-        # state, f_M+, f_A, (f_A, f_M+), (f_M+, x_A)
-        self._views = (state, state[1], state[0], state[:2], state[1:])
+        # state, f_M+, f_A, (f_A, f_M+), (f_M+, x_A), (f_M+', f_A f_M+'), (f_M+ ... f_A f_M+')
+        self._views = (state, state[1], state[0], state[:2], state[1:3], state[3:], state[1:])
+        self._d_f_m = state[3]
         # the kernel's arrays, (tendons, neurons) also for one network
         n = self._state.shape[-1]
-        arrays = (state[0], state[1], self._tf, self._af, self._s0, self._half_chi_width)
+        arrays = (state[0], state[1], state[2], state[3], state[4], self._tf, self._af)
         z = self._z
         self._kernel_arrays = tuple(
-            a.reshape(-1, n) for a in (*arrays, self._d_f_m, z[0], z[1], z[2])
+            a.reshape(-1, n) for a in (*arrays, self._s0, self._half_chi_width, z[0], z[1], z[2])
         )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -597,12 +597,11 @@ class ThreePhaseHRNN:
             value = getattr(self, name)
             setattr(view, name, value if np.ndim(value) == 0 else value[i])
         view.sigma_neuron_pa = self.sigma_neuron_pa[i]
-        view._d_f_m = self._d_f_m[i]
         # a stacking axis, then the tendon axis
         size = self._z[:, i].size
         view._unsaturated = self._unsaturated[i * size : (i + 1) * size]
         view._where = self._where[i * size : (i + 1) * size]
-        for name in ("_state", "_slope_sums", "_z"):
+        for name in ("_state", "_z"):
             setattr(view, name, getattr(self, name)[:, i])
         if self._lin_affine is not None:
             scale, offset = self._lin_affine
@@ -670,7 +669,7 @@ class ThreePhaseHRNN:
         self._advance(s, t, True)
 
     def _advance(self, s: Any, t: Any, keep_slope: bool) -> None:
-        f_a, f_m, tf, af, s0, hcw, d_f_m, z_f, z_a, z_r = self._kernel_arrays
+        f_a, f_m, x_a, d_f_m, d_f_m_f_a, tf, af, s0, hcw, z_f, z_a, z_r = self._kernel_arrays
         unsaturated, where = self._unsaturated, self._where
         m = _activate_kernel(
             _as_rows(s), _as_rows(t), f_a, tf, af, s0, hcw, self._half_chi_m, self._half_chi_a,
@@ -682,7 +681,7 @@ class ThreePhaseHRNN:
         _tanh(off, off)
         _transform_kernel(
             z_f, z_a, z_r, f_a, f_m, self._quarter_chi_m, self._rate_independent, keep_slope,
-            d_f_m, unsaturated, where, m,
+            x_a, d_f_m, d_f_m_f_a, unsaturated, where, m,
         )  # fmt: skip
 
     def linearisation_slope(self) -> tuple[np.ndarray, np.ndarray]:
@@ -702,12 +701,27 @@ class ThreePhaseHRNN:
         (1 - f_M+) f_A gives dC = -(1/E_A - 1/E_M) sum w^2 f_A f_M+' (3.19, 3.23; f_A does not
         depend on the stress, 3.13). dX >= 0 and dC >= 0: more stress, more detwinned wire.
         """
-        d_fm, f_a = self._d_f_m, self._views[2]
-        stacked = self._slope_sums
-        np.copyto(stacked[0], d_fm)
-        _multiply(d_fm, f_a, stacked[1])
-        sums = _einsum("...i,...i->...", self._w2, stacked)
+        # (f_M+', f_A f_M+'), written by the update
+        sums = _einsum("...i,...i->...", self._w2, self._views[5])
         return -self._dinv * sums[1], self._eps_t * sums[0]
+
+    def linearisation_with_slope_unchecked(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(C, X) of :meth:`linearisation_unchecked` and (dC/d sigma, dX/d sigma) of
+        :meth:`linearisation_slope_unchecked` right after :meth:`advance_slope_unchecked`, the
+        same numbers from one weighted sum (the update wrote x_A too)."""
+        sums = _einsum("...i,...i->...", self._w2, self._views[6])
+        dc, dx = -self._dinv * sums[3], self._eps_t * sums[2]
+        if self._lin_affine is not None:
+            scale, offset = self._lin_affine
+            head = sums[:2]
+            head *= scale
+            head += offset
+            return sums[1], sums[0], dc, dx
+        c = self._c_const + self._dinv * sums[1]
+        x = self._eps_t * (sums[0] + self._wd2)
+        return c, x, dc, dx
 
     # -- outputs -------------------------------------------------------------------------------
 
@@ -754,7 +768,7 @@ class ThreePhaseHRNN:
 
     def linearisation_unchecked(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`linearisation` for the hot loop (numpy scalars, not 0-d arrays, for 1-d nets)."""
-        state, f_m, f_a, _, head = self._views[:5]
+        state, f_m, f_a, _, head = self._views[:5]  # head: (f_M+, x_A)
         x_a = state[2]
         _multiply(f_m, f_a, x_a)
         _subtract(f_a, x_a, x_a)  # x_A = (1 - f_M+) f_A

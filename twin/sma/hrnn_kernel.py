@@ -100,14 +100,17 @@ def transform(  # noqa: PLR0913
     quarter_chi_m: float,
     rate_independent: bool,
     keep_slope: bool,
+    x_a: np.ndarray,
     d_f_m: np.ndarray,
+    d_f_m_f_a: np.ndarray,
     unsaturated: np.ndarray,
     where: np.ndarray,
     m: int,
 ) -> None:
     """The new (f_A, f_M+) in place from the activations' tanh (t_f, t_a, t_r), once the
     ``unsaturated[:m]`` that :func:`activate` gathered (now their tanh) are back in place; with
-    ``keep_slope``, d f_M+ / d stress into ``d_f_m``."""
+    ``keep_slope`` also d f_M+ / d stress into ``d_f_m``, its product with the new f_A into
+    ``d_f_m_f_a`` and x_A = (1 - f_M+) f_A (3.15) into ``x_a``, as ``f_A - f_M+ f_A``."""
     n_batch, n = f_m.shape
     for i in range(m):
         code = where[i]
@@ -139,7 +142,7 @@ def transform(  # noqa: PLR0913
                 if keep_slope:
                     d_f = d_f * (1.0 if s_f > prev else 0.0)
                     d_r = d_r * (1.0 if prev > s_r else 0.0)
-                    d_f_m[b, k] = d_f + d_r
+                    d_f = d_f + d_r
             else:
                 tr = tr - tf
                 tr = tr * prev
@@ -151,4 +154,9 @@ def transform(  # noqa: PLR0913
                 if keep_slope:
                     d_r = d_r - d_f
                     d_r = d_r * prev
-                    d_f_m[b, k] = d_f + d_r
+                    d_f = d_f + d_r
+            if keep_slope:
+                a = f_a[b, k]
+                d_f_m[b, k] = d_f
+                d_f_m_f_a[b, k] = d_f * a
+                x_a[b, k] = a - new * a

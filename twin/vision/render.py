@@ -238,14 +238,17 @@ class StereoRenderer:
         mujoco.mjr_render(self._rect, self._scene, self._context)
         rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(rgb, None, self._rect, self._context)
-        return np.flipud(rgb)  # GL rows start at the bottom
+        return rgb  # GL rows start at the bottom
 
     def render_clean(self, data: mujoco.MjData) -> dict[str, Image]:
         """Both views without webcam effects (BGR uint8, H x W x 3)."""
         out: dict[str, Image] = {}
         for name in self.cameras:
-            rgb = self._render_rgb(data, name)
-            out[name] = np.ascontiguousarray(rgb[:, :, ::-1])
+            rgb_bottom_up = self._render_rgb(data, name)
+            # BGR, row 0 at the top: OpenCV's two copies take 0.1 ms where numpy's copy of the
+            # reversed view took 3 ms (docs/decisions.md 2026-12-20)
+            bgr = cv2.cvtColor(rgb_bottom_up, cv2.COLOR_RGB2BGR)
+            out[name] = np.asarray(cv2.flip(bgr, 0), dtype=np.uint8)
         self.frames_rendered += 1
         return out
 
