@@ -422,6 +422,7 @@ def test_two_phase_rejects_beta_above_alpha():
     stress_pa=st.floats(0.0, 3e8),
     temp_k=st.floats(C0 + 10, C0 + 90),
 )
+@example(seed=336, rule="thesis", prefix=[(0.0, 317.0)], stress_pa=0.0, temp_k=355.0)
 def test_the_kept_stress_slope_is_the_derivative_of_the_linearisation(
     seed, rule, prefix, stress_pa, temp_k
 ):
@@ -446,6 +447,9 @@ def test_the_kept_stress_slope_is_the_derivative_of_the_linearisation(
         net.set_state(before)
         net.update(s, temp_k)
         lin.append(net.linearisation())
+    nz = net.neurons
+    sum_w2 = np.sum(nz.weight**2, axis=-1)
+    dinv = abs(1.0 / nz.e_austenite_pa - 1.0 / nz.e_martensite_pa)
     for k, got in enumerate((dc, dx)):
         left = (lin[1][k] - lin[0][k]) / h
         right = (lin[2][k] - lin[1][k]) / h
@@ -453,7 +457,12 @@ def test_the_kept_stress_slope_is_the_derivative_of_the_linearisation(
         smooth = np.abs(left - right) <= 0.05 * scale  # no kink within h
         central = 0.5 * (left + right)
         rounding = 4.0 * np.spacing(np.abs(lin[1][k])) / h  # of the differences themselves
-        np.testing.assert_allclose(got[smooth], central[smooth], rtol=0.02, atol=rounding.max())
+        # Deep in a sigmoid's tail tanh(z/2) is -1 + a few ulps, so 1 - tanh^2 (the slope) and
+        # S itself keep only a few bits: compared where the slope is above a millionth of a
+        # transforming network's (seed 336, the thesis rule at 355 K and zero stress: 15 %)
+        floor = 1e-6 * (dinv if k == 0 else nz.transformation_strain) * sum_w2 * nz.chi_m_per_pa
+        checked = smooth & (central > floor)
+        np.testing.assert_allclose(got[checked], central[checked], rtol=0.02, atol=rounding.max())
         assert np.all(got >= 0.0)  # more stress, more detwinned: C and X only grow
 
 

@@ -443,7 +443,8 @@ class ThreePhaseHRNN:
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
-        del d["_views"]  # views would come back as independent copies
+        for name in ("_views", "_kernel_arrays", "_d_f_m"):  # views would come back as copies
+            del d[name]
         return d
 
     def __setstate__(self, d: dict[str, Any]) -> None:
@@ -647,8 +648,9 @@ class ThreePhaseHRNN:
             self._slope_kept = False
 
     def advance_unchecked(self, s: Any, t: Any) -> None:
-        """The arithmetic of :meth:`update` without its checks (the Twin's hot loop), in
-        :func:`twin.sma.hrnn_kernel.advance` (3.12, 3.13, 3.17, 3.18).
+        """The arithmetic of :meth:`update` without its checks (the Twin's hot loop):
+        :func:`twin.sma.hrnn_kernel.activate`, numpy's ``tanh`` and
+        :func:`twin.sma.hrnn_kernel.transform` (3.12, 3.13, 3.17, 3.18).
 
         Args:
             s: Stresses [Pa] broadcastable to the neuron shape (tendon axis first, then a
