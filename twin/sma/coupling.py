@@ -156,7 +156,7 @@ class ImplicitSeriesUpdate:
     """Strain-driven updates of a series three-phase HRNN (one network per tendon).
 
     Args:
-        hrnn: The network, advanced in place (series representation).
+        hrnn: The network, advanced in place (series representation, one tendon axis).
 
     Attributes:
         lin: ``(C, X)`` of the present state, kept from the update that produced it; call
@@ -178,16 +178,14 @@ class ImplicitSeriesUpdate:
         self.evaluations = 0
         self.tendon_evaluations = 0
         # the corrector re-evaluates only the tendons still off the tolerance, each through its
-        # view of the network (the others' states and results are those of the last round)
-        if len(hrnn.batch_shape) == 1:
-            self._tendons = hrnn.tendon_views()
-            self._stress_rows = np.zeros((len(self._tendons), 1))  # each tendon's (1, 1) input
-            self._tendon_inputs = [
-                (view.phase_view(), self._before[:, i], self._stress_rows[i : i + 1])
-                for i, view in enumerate(self._tendons)
-            ]
-        else:
-            self._tendons = ()
+        # view of the network (the others' states and results are those of the last round);
+        # tendon_views refuses a network without one tendon axis
+        self._tendons = hrnn.tendon_views()
+        self._stress_rows = np.zeros((len(self._tendons), 1))  # each tendon's (1, 1) input
+        self._tendon_inputs = [
+            (view.phase_view(), self._before[:, i], self._stress_rows[i : i + 1])
+            for i, view in enumerate(self._tendons)
+        ]
 
     def refresh(self) -> tuple[np.ndarray, np.ndarray]:
         """Recompute :attr:`lin` from the network's present state."""
@@ -238,8 +236,7 @@ class ImplicitSeriesUpdate:
         """
         hrnn = self.hrnn
         self.updates += 1
-        phases, before = hrnn.phase_view(), self._before
-        np.copyto(before, phases)
+        np.copyto(self._before, hrnn.phase_view())
         r, g, slope = self._residual(sigma0, strain, temperature_k, sigma0, compliance)
         if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
             return sigma0, g, strain
@@ -269,13 +266,7 @@ class ImplicitSeriesUpdate:
                 elif step <= 0.0:  # above the root, nothing seen below: g(sigma) in [0, sigma)
                     step = s_i - r_i
                 sigma[i] = step
-            if self._tendons:
-                self._correct(moved, sigma, strain, temperature_k, sigma0, compliance, r, g, slope)
-            else:
-                np.copyto(phases, before)
-                r, g, slope = self._residual(
-                    np.array(sigma), strain, temperature_k, sigma0, compliance
-                )
+            self._correct(moved, sigma, strain, temperature_k, sigma0, compliance, r, g, slope)
             if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
                 break
         sigma_pa = np.array(sigma)

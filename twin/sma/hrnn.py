@@ -407,7 +407,6 @@ class ThreePhaseHRNN:
         self._state = np.zeros((5, *shape))
         self._state[1] = 1.0
         self.sigma_neuron_pa = np.zeros(shape)  # sigma_i(k-1) of the parallel representation
-        self._d_f_m = self._state[3]
         self._quarter_chi_m = 0.25 * nz.chi_m_per_pa
         self._slope_kept = False  # whether the last update() kept them (linearisation_slope)
         self._z = np.empty((3, *shape))  # z_f/2, z_a/2, z_r/2, then their tanh
