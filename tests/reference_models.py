@@ -22,6 +22,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.special import expit
 
+from twin.model.physics import tendon_jacobian
 from twin.sim.catheter import Twin
 from twin.sma.coupling import install_prestrain, structure_compliance
 from twin.sma.hrnn import ThreePhaseHRNN
@@ -144,7 +145,7 @@ def present_strain(tw) -> np.ndarray:  # type: ignore[no-untyped-def]
     are the step's start, so l = l(k) + h J(k) v(k+1) (tests/test_sim.py checks that rule
     against ``mj_tendon`` on the positions reached)."""
     m, d = tw.model, tw.data
-    jacobian = d.ten_J.reshape(m.ntendon, m.nv)
+    jacobian = tendon_jacobian(m, d)
     length = d.ten_length + m.opt.timestep * (jacobian @ d.qvel)
     return tw.prestrain + (length - tw._straight_length_m) / tw._length_m
 
@@ -209,7 +210,7 @@ class ReferenceLoop:
             else np.zeros(4)
         )
         compliance = structure_compliance(
-            d.ten_J.reshape(m.ntendon, m.nv),
+            tendon_jacobian(m, d),
             m.jnt_stiffness[m.dof_jntid],
             stiffness,
             tw._area_m2,
@@ -280,7 +281,7 @@ class ReferenceLoop:
         c, x = tw.hrnn.linearisation()
         if tw.params.loop.coupling == "spring":
             tw.model.tendon_stiffness[:] = tw._area_m2 / (c * tw._length_m)
-            tw.model.tendon_lengthspring[:, 0] = 0.0
+            tw.model.tendon_lengthspring[:, 0] = tw._straight_length_m - tw._length_m
             tw.model.tendon_lengthspring[:, 1] = tw._straight_length_m - tw._length_m * (
                 tw.prestrain - x
             )

@@ -75,7 +75,7 @@ GOLDEN_COUNTS = {
     "nq": 40,
     "ntendon": 4,
     "nu": 4,
-    "nsite": 171,
+    "nsite": 3,  # base, tip, tip_marker: fixed tendons need no routing sites
     "ncam": 2,
 }
 
@@ -141,6 +141,32 @@ def test_tendon_tension_settles_to_the_analytic_arc(arc_results):
         assert r.tip_error_percent_l < bound, r
 
 
+def test_fixed_tendons_bend_to_the_analytic_angle_and_sites_within_half_a_percent():
+    """Thesis 2.9 (l = l_0 - a theta) is what a fixed tendon is: the moment a P on every joint
+    settles each to the same angle, theta to the target (measured 90.000 deg at 90 deg); spatial
+    tendons through two sites per link over-bend by their chords (measured 90.30 deg), and their
+    tip is 0.26 % L off the arc where the fixed tendons' is 0.046 % L (docs/decisions.md
+    2026-12-20)."""
+    fixed = arc_check(PARAMS.replace(tendon={"routing": "fixed"}), (90.0,), ("xz+",))[0]
+    sites = arc_check(PARAMS.replace(tendon={"routing": "sites"}), (90.0,), ("xz+",))[0]
+    assert fixed.theta_deg == pytest.approx(90.0, abs=0.01)
+    assert fixed.tip_error_percent_l < 0.06
+    assert 90.1 < sites.theta_deg < 90.45
+    assert fixed.tip_error_percent_l < sites.tip_error_percent_l / 3
+
+
+def test_a_fixed_tendon_is_minus_a_times_its_planes_joint_angles():
+    m = compile_scene(PARAMS.replace(tendon={"routing": "fixed"}))
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    d.qpos[:] = rng.uniform(-0.1, 0.1, m.nq)
+    mujoco.mj_forward(m, d)
+    names = [m.joint(j).name for j in range(m.njnt)]
+    xz = sum(d.qpos[m.jnt_qposadr[j]] for j, n in enumerate(names) if n.startswith("bend_xz"))
+    yz = sum(d.qpos[m.jnt_qposadr[j]] for j, n in enumerate(names) if n.startswith("bend_yz"))
+    np.testing.assert_allclose(d.ten_length, [-A * xz, A * xz, -A * yz, A * yz], atol=1e-15)
+
+
 def test_bending_direction_follows_thesis_convention(arc_results):
     by = {(r.tendon, r.theta_target_deg): r for r in arc_results}
     assert by[("xz+", 45.0)].tip_m[0] > 0.03  # xz+ bends towards +x: theta_xz > 0
@@ -181,14 +207,14 @@ def test_each_orientation_builds_its_gravity_into_the_model(orientation, gravity
 
 
 def test_orientation_none_is_the_thesis_arc_and_tip_up_bends_further():
-    """At the tension of the analytic 45 deg arc (2.8): 45.1 deg without gravity (the chain's
-    own error), 47.3 deg with the tube pointing up (its weight adds to the moment)."""
+    """At the tension of the analytic 45 deg arc (2.8): 45.0 deg without gravity (fixed tendons,
+    2.9 exactly), 47.2 deg with the tube pointing up (its weight adds to the moment)."""
     none = arc_check(PARAMS, (45.0,), ("xz+",))[0]
     assert none.orientation == "none"
-    assert none.theta_deg == pytest.approx(45.1, abs=0.05)
+    assert none.theta_deg == pytest.approx(45.0, abs=0.01)
     up = arc_check(PARAMS, (45.0,), ("xz+",), orientation=PARAMS.rig.orientation)[0]
     assert up.orientation == "tip-up"
-    assert up.theta_deg == pytest.approx(47.3, abs=0.05)
+    assert up.theta_deg == pytest.approx(47.24, abs=0.05)
     assert up.tension_n == none.tension_n
 
 

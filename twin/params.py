@@ -266,6 +266,12 @@ class TubeParams(_Section):
         return self.density_kg_m3 * self.area_m2
 
 
+TENDON_ROUTINGS = ("sites", "fixed")
+"""How the MJCF tendons follow the chain: ``sites``, spatial tendons through two sites per link
+(mujoco-modeling.md 3a); ``fixed``, MuJoCo fixed tendons whose length is -a times each bending
+joint's angle, thesis 2.9 exactly (docs/decisions.md)."""
+
+
 @dataclass(frozen=True)
 class TendonParams(_Section):
     """The four Flexinol SMA tendons and their routing (Table 2.1, section 2.1)."""
@@ -276,6 +282,10 @@ class TendonParams(_Section):
     prestrain: float = _p(0.0425, "1", 0.0, 0.08, "Table 2.1: eps_p = 0.0425")
     max_tension_n: float = _p(
         5.0, "N", 0.0, 100.0, "stress ceiling ~400 MPa x A = 1.267e-8 m^2", lo_open=True
+    )
+    routing: str = field(
+        default="fixed",
+        metadata={"choices": TENDON_ROUTINGS, "unit": ""},
     )
     site_gap_factor: float = _p(
         2.0,

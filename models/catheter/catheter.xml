@@ -42,280 +42,120 @@
         <inertial pos="0 0 0.00165" mass="1.221e-05" diaginertia="1.13485e-11 1.13485e-11 5.35848e-13"/>
         <geom name="tube_00" class="visual" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0"/>
         <geom name="body_00" class="visual" size="0.0015 0.00165" pos="0 0 0.00165" quat="0 1 0 0"/>
-        <site name="xz+_00a" class="tendon_site" pos="0.0012 0 0"/>
-        <site name="xz+_00b" class="tendon_site" pos="0.0012 0 0.00317422"/>
-        <site name="xz-_00a" class="tendon_site" pos="-0.0012 0 0"/>
-        <site name="xz-_00b" class="tendon_site" pos="-0.0012 0 0.00317422"/>
-        <site name="yz+_00a" class="tendon_site" pos="0 0.0012 0"/>
-        <site name="yz+_00b" class="tendon_site" pos="0 0.0012 0.00317422"/>
-        <site name="yz-_00a" class="tendon_site" pos="0 -0.0012 0"/>
-        <site name="yz-_00b" class="tendon_site" pos="0 -0.0012 0.00317422"/>
         <body name="link_01" pos="0 0 0.0033">
           <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
           <joint name="bend_xz_01" class="bend" axis="0 1 0"/>
           <joint name="bend_yz_01" class="bend" axis="-1 0 0"/>
           <geom name="tube_01" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
           <geom name="body_01" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-          <site name="xz+_01a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-          <site name="xz+_01b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-          <site name="xz-_01a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-          <site name="xz-_01b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-          <site name="yz+_01a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-          <site name="yz+_01b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-          <site name="yz-_01a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-          <site name="yz-_01b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
           <body name="link_02" pos="0 0 0.0066">
             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
             <joint name="bend_yz_02" class="bend" axis="-1 0 0"/>
             <joint name="bend_xz_02" class="bend" axis="0 1 0"/>
             <geom name="tube_02" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
             <geom name="body_02" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-            <site name="xz+_02a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-            <site name="xz+_02b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-            <site name="xz-_02a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-            <site name="xz-_02b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-            <site name="yz+_02a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-            <site name="yz+_02b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-            <site name="yz-_02a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-            <site name="yz-_02b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
             <body name="link_03" pos="0 0 0.0066">
               <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
               <joint name="bend_xz_03" class="bend" axis="0 1 0"/>
               <joint name="bend_yz_03" class="bend" axis="-1 0 0"/>
               <geom name="tube_03" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
               <geom name="body_03" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-              <site name="xz+_03a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-              <site name="xz+_03b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-              <site name="xz-_03a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-              <site name="xz-_03b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-              <site name="yz+_03a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-              <site name="yz+_03b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-              <site name="yz-_03a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-              <site name="yz-_03b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
               <body name="link_04" pos="0 0 0.0066">
                 <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                 <joint name="bend_yz_04" class="bend" axis="-1 0 0"/>
                 <joint name="bend_xz_04" class="bend" axis="0 1 0"/>
                 <geom name="tube_04" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                 <geom name="body_04" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                <site name="xz+_04a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                <site name="xz+_04b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                <site name="xz-_04a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                <site name="xz-_04b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                <site name="yz+_04a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                <site name="yz+_04b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                <site name="yz-_04a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                <site name="yz-_04b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                 <body name="link_05" pos="0 0 0.0066">
                   <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                   <joint name="bend_xz_05" class="bend" axis="0 1 0"/>
                   <joint name="bend_yz_05" class="bend" axis="-1 0 0"/>
                   <geom name="tube_05" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                   <geom name="body_05" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                  <site name="xz+_05a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                  <site name="xz+_05b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                  <site name="xz-_05a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                  <site name="xz-_05b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                  <site name="yz+_05a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                  <site name="yz+_05b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                  <site name="yz-_05a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                  <site name="yz-_05b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                   <body name="link_06" pos="0 0 0.0066">
                     <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                     <joint name="bend_yz_06" class="bend" axis="-1 0 0"/>
                     <joint name="bend_xz_06" class="bend" axis="0 1 0"/>
                     <geom name="tube_06" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                     <geom name="body_06" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                    <site name="xz+_06a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                    <site name="xz+_06b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                    <site name="xz-_06a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                    <site name="xz-_06b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                    <site name="yz+_06a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                    <site name="yz+_06b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                    <site name="yz-_06a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                    <site name="yz-_06b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                     <body name="link_07" pos="0 0 0.0066">
                       <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                       <joint name="bend_xz_07" class="bend" axis="0 1 0"/>
                       <joint name="bend_yz_07" class="bend" axis="-1 0 0"/>
                       <geom name="tube_07" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                       <geom name="body_07" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                      <site name="xz+_07a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                      <site name="xz+_07b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                      <site name="xz-_07a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                      <site name="xz-_07b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                      <site name="yz+_07a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                      <site name="yz+_07b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                      <site name="yz-_07a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                      <site name="yz-_07b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                       <body name="link_08" pos="0 0 0.0066">
                         <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                         <joint name="bend_yz_08" class="bend" axis="-1 0 0"/>
                         <joint name="bend_xz_08" class="bend" axis="0 1 0"/>
                         <geom name="tube_08" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                         <geom name="body_08" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                        <site name="xz+_08a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                        <site name="xz+_08b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                        <site name="xz-_08a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                        <site name="xz-_08b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                        <site name="yz+_08a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                        <site name="yz+_08b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                        <site name="yz-_08a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                        <site name="yz-_08b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                         <body name="link_09" pos="0 0 0.0066">
                           <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                           <joint name="bend_xz_09" class="bend" axis="0 1 0"/>
                           <joint name="bend_yz_09" class="bend" axis="-1 0 0"/>
                           <geom name="tube_09" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                           <geom name="body_09" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                          <site name="xz+_09a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                          <site name="xz+_09b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                          <site name="xz-_09a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                          <site name="xz-_09b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                          <site name="yz+_09a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                          <site name="yz+_09b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                          <site name="yz-_09a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                          <site name="yz-_09b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                           <body name="link_10" pos="0 0 0.0066">
                             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                             <joint name="bend_yz_10" class="bend" axis="-1 0 0"/>
                             <joint name="bend_xz_10" class="bend" axis="0 1 0"/>
                             <geom name="tube_10" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                             <geom name="body_10" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                            <site name="xz+_10a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                            <site name="xz+_10b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                            <site name="xz-_10a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                            <site name="xz-_10b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                            <site name="yz+_10a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                            <site name="yz+_10b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                            <site name="yz-_10a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                            <site name="yz-_10b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                             <body name="link_11" pos="0 0 0.0066">
                               <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                               <joint name="bend_xz_11" class="bend" axis="0 1 0"/>
                               <joint name="bend_yz_11" class="bend" axis="-1 0 0"/>
                               <geom name="tube_11" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                               <geom name="body_11" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                              <site name="xz+_11a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                              <site name="xz+_11b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                              <site name="xz-_11a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                              <site name="xz-_11b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                              <site name="yz+_11a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                              <site name="yz+_11b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                              <site name="yz-_11a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                              <site name="yz-_11b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                               <body name="link_12" pos="0 0 0.0066">
                                 <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                 <joint name="bend_yz_12" class="bend" axis="-1 0 0"/>
                                 <joint name="bend_xz_12" class="bend" axis="0 1 0"/>
                                 <geom name="tube_12" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                 <geom name="body_12" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                <site name="xz+_12a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                <site name="xz+_12b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                <site name="xz-_12a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                <site name="xz-_12b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                <site name="yz+_12a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                <site name="yz+_12b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                <site name="yz-_12a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                <site name="yz-_12b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                 <body name="link_13" pos="0 0 0.0066">
                                   <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                   <joint name="bend_xz_13" class="bend" axis="0 1 0"/>
                                   <joint name="bend_yz_13" class="bend" axis="-1 0 0"/>
                                   <geom name="tube_13" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                   <geom name="body_13" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                  <site name="xz+_13a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                  <site name="xz+_13b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                  <site name="xz-_13a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                  <site name="xz-_13b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                  <site name="yz+_13a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                  <site name="yz+_13b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                  <site name="yz-_13a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                  <site name="yz-_13b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                   <body name="link_14" pos="0 0 0.0066">
                                     <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                     <joint name="bend_yz_14" class="bend" axis="-1 0 0"/>
                                     <joint name="bend_xz_14" class="bend" axis="0 1 0"/>
                                     <geom name="tube_14" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                     <geom name="body_14" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                    <site name="xz+_14a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                    <site name="xz+_14b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                    <site name="xz-_14a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                    <site name="xz-_14b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                    <site name="yz+_14a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                    <site name="yz+_14b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                    <site name="yz-_14a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                    <site name="yz-_14b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                     <body name="link_15" pos="0 0 0.0066">
                                       <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                       <joint name="bend_xz_15" class="bend" axis="0 1 0"/>
                                       <joint name="bend_yz_15" class="bend" axis="-1 0 0"/>
                                       <geom name="tube_15" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                       <geom name="body_15" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                      <site name="xz+_15a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                      <site name="xz+_15b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                      <site name="xz-_15a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                      <site name="xz-_15b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                      <site name="yz+_15a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                      <site name="yz+_15b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                      <site name="yz-_15a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                      <site name="yz-_15b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                       <body name="link_16" pos="0 0 0.0066">
                                         <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                         <joint name="bend_yz_16" class="bend" axis="-1 0 0"/>
                                         <joint name="bend_xz_16" class="bend" axis="0 1 0"/>
                                         <geom name="tube_16" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                         <geom name="body_16" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                        <site name="xz+_16a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                        <site name="xz+_16b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                        <site name="xz-_16a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                        <site name="xz-_16b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                        <site name="yz+_16a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                        <site name="yz+_16b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                        <site name="yz-_16a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                        <site name="yz-_16b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                         <body name="link_17" pos="0 0 0.0066">
                                           <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                           <joint name="bend_xz_17" class="bend" axis="0 1 0"/>
                                           <joint name="bend_yz_17" class="bend" axis="-1 0 0"/>
                                           <geom name="tube_17" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                           <geom name="body_17" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                          <site name="xz+_17a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                          <site name="xz+_17b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                          <site name="xz-_17a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                          <site name="xz-_17b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                          <site name="yz+_17a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                          <site name="yz+_17b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                          <site name="yz-_17a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                          <site name="yz-_17b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                           <body name="link_18" pos="0 0 0.0066">
                                             <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                             <joint name="bend_yz_18" class="bend" axis="-1 0 0"/>
                                             <joint name="bend_xz_18" class="bend" axis="0 1 0"/>
                                             <geom name="tube_18" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                             <geom name="body_18" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                            <site name="xz+_18a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                            <site name="xz+_18b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                            <site name="xz-_18a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                            <site name="xz-_18b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                            <site name="yz+_18a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                            <site name="yz+_18b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                            <site name="yz-_18a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                            <site name="yz-_18b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                             <body name="link_19" pos="0 0 0.0066">
                                               <inertial pos="0 0 0.0033" mass="2.44199e-05" diaginertia="8.91802e-11 8.91802e-11 1.0717e-12"/>
                                               <joint name="bend_xz_19" class="bend" axis="0 1 0"/>
                                               <joint name="bend_yz_19" class="bend" axis="-1 0 0"/>
                                               <geom name="tube_19" class="visual" size="0.000254 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
                                               <geom name="body_19" class="visual" size="0.0015 0.0033" pos="0 0 0.0033" quat="0 1 0 0"/>
-                                              <site name="xz+_19a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                              <site name="xz+_19b" class="tendon_site" pos="0.0012 0 0.00647422"/>
-                                              <site name="xz-_19a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                              <site name="xz-_19b" class="tendon_site" pos="-0.0012 0 0.00647422"/>
-                                              <site name="yz+_19a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                              <site name="yz+_19b" class="tendon_site" pos="0 0.0012 0.00647422"/>
-                                              <site name="yz-_19a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                              <site name="yz-_19b" class="tendon_site" pos="0 -0.0012 0.00647422"/>
                                               <body name="link_20" pos="0 0 0.0066">
                                                 <inertial pos="0 0 0.00165" mass="1.221e-05" diaginertia="1.13485e-11 1.13485e-11 5.35848e-13"/>
                                                 <joint name="bend_yz_20" class="bend" axis="-1 0 0"/>
@@ -323,14 +163,6 @@
                                                 <geom name="tube_20" class="visual" size="0.000254 0.00165" pos="0 0 0.00165" quat="0 1 0 0"/>
                                                 <geom name="body_20" class="visual" size="0.0015 5e-05" pos="0 0 5e-05" quat="0 1 0 0"/>
                                                 <geom name="tip_marker" class="visual" size="0.0017" pos="0 0 0.0033" type="sphere" material="marker_black"/>
-                                                <site name="xz+_20a" class="tendon_site" pos="0.0012 0 0.000125779"/>
-                                                <site name="xz+_20b" class="tendon_site" pos="0.0012 0 0.0033"/>
-                                                <site name="xz-_20a" class="tendon_site" pos="-0.0012 0 0.000125779"/>
-                                                <site name="xz-_20b" class="tendon_site" pos="-0.0012 0 0.0033"/>
-                                                <site name="yz+_20a" class="tendon_site" pos="0 0.0012 0.000125779"/>
-                                                <site name="yz+_20b" class="tendon_site" pos="0 0.0012 0.0033"/>
-                                                <site name="yz-_20a" class="tendon_site" pos="0 -0.0012 0.000125779"/>
-                                                <site name="yz-_20b" class="tendon_site" pos="0 -0.0012 0.0033"/>
                                                 <site name="tip" class="frame_site" pos="0 0 0.0033"/>
                                                 <site name="tip_marker" class="frame_site" pos="0 0 0.0033"/>
                                               </body>
@@ -358,182 +190,94 @@
   </worldbody>
 
   <tendon>
-    <spatial name="xz+" class="sma_tendon" springlength="0.132">
-      <site site="xz+_00a"/>
-      <site site="xz+_00b"/>
-      <site site="xz+_01a"/>
-      <site site="xz+_01b"/>
-      <site site="xz+_02a"/>
-      <site site="xz+_02b"/>
-      <site site="xz+_03a"/>
-      <site site="xz+_03b"/>
-      <site site="xz+_04a"/>
-      <site site="xz+_04b"/>
-      <site site="xz+_05a"/>
-      <site site="xz+_05b"/>
-      <site site="xz+_06a"/>
-      <site site="xz+_06b"/>
-      <site site="xz+_07a"/>
-      <site site="xz+_07b"/>
-      <site site="xz+_08a"/>
-      <site site="xz+_08b"/>
-      <site site="xz+_09a"/>
-      <site site="xz+_09b"/>
-      <site site="xz+_10a"/>
-      <site site="xz+_10b"/>
-      <site site="xz+_11a"/>
-      <site site="xz+_11b"/>
-      <site site="xz+_12a"/>
-      <site site="xz+_12b"/>
-      <site site="xz+_13a"/>
-      <site site="xz+_13b"/>
-      <site site="xz+_14a"/>
-      <site site="xz+_14b"/>
-      <site site="xz+_15a"/>
-      <site site="xz+_15b"/>
-      <site site="xz+_16a"/>
-      <site site="xz+_16b"/>
-      <site site="xz+_17a"/>
-      <site site="xz+_17b"/>
-      <site site="xz+_18a"/>
-      <site site="xz+_18b"/>
-      <site site="xz+_19a"/>
-      <site site="xz+_19b"/>
-      <site site="xz+_20a"/>
-      <site site="xz+_20b"/>
-    </spatial>
-    <spatial name="xz-" class="sma_tendon" springlength="0.132">
-      <site site="xz-_00a"/>
-      <site site="xz-_00b"/>
-      <site site="xz-_01a"/>
-      <site site="xz-_01b"/>
-      <site site="xz-_02a"/>
-      <site site="xz-_02b"/>
-      <site site="xz-_03a"/>
-      <site site="xz-_03b"/>
-      <site site="xz-_04a"/>
-      <site site="xz-_04b"/>
-      <site site="xz-_05a"/>
-      <site site="xz-_05b"/>
-      <site site="xz-_06a"/>
-      <site site="xz-_06b"/>
-      <site site="xz-_07a"/>
-      <site site="xz-_07b"/>
-      <site site="xz-_08a"/>
-      <site site="xz-_08b"/>
-      <site site="xz-_09a"/>
-      <site site="xz-_09b"/>
-      <site site="xz-_10a"/>
-      <site site="xz-_10b"/>
-      <site site="xz-_11a"/>
-      <site site="xz-_11b"/>
-      <site site="xz-_12a"/>
-      <site site="xz-_12b"/>
-      <site site="xz-_13a"/>
-      <site site="xz-_13b"/>
-      <site site="xz-_14a"/>
-      <site site="xz-_14b"/>
-      <site site="xz-_15a"/>
-      <site site="xz-_15b"/>
-      <site site="xz-_16a"/>
-      <site site="xz-_16b"/>
-      <site site="xz-_17a"/>
-      <site site="xz-_17b"/>
-      <site site="xz-_18a"/>
-      <site site="xz-_18b"/>
-      <site site="xz-_19a"/>
-      <site site="xz-_19b"/>
-      <site site="xz-_20a"/>
-      <site site="xz-_20b"/>
-    </spatial>
-    <spatial name="yz+" class="sma_tendon" springlength="0.132">
-      <site site="yz+_00a"/>
-      <site site="yz+_00b"/>
-      <site site="yz+_01a"/>
-      <site site="yz+_01b"/>
-      <site site="yz+_02a"/>
-      <site site="yz+_02b"/>
-      <site site="yz+_03a"/>
-      <site site="yz+_03b"/>
-      <site site="yz+_04a"/>
-      <site site="yz+_04b"/>
-      <site site="yz+_05a"/>
-      <site site="yz+_05b"/>
-      <site site="yz+_06a"/>
-      <site site="yz+_06b"/>
-      <site site="yz+_07a"/>
-      <site site="yz+_07b"/>
-      <site site="yz+_08a"/>
-      <site site="yz+_08b"/>
-      <site site="yz+_09a"/>
-      <site site="yz+_09b"/>
-      <site site="yz+_10a"/>
-      <site site="yz+_10b"/>
-      <site site="yz+_11a"/>
-      <site site="yz+_11b"/>
-      <site site="yz+_12a"/>
-      <site site="yz+_12b"/>
-      <site site="yz+_13a"/>
-      <site site="yz+_13b"/>
-      <site site="yz+_14a"/>
-      <site site="yz+_14b"/>
-      <site site="yz+_15a"/>
-      <site site="yz+_15b"/>
-      <site site="yz+_16a"/>
-      <site site="yz+_16b"/>
-      <site site="yz+_17a"/>
-      <site site="yz+_17b"/>
-      <site site="yz+_18a"/>
-      <site site="yz+_18b"/>
-      <site site="yz+_19a"/>
-      <site site="yz+_19b"/>
-      <site site="yz+_20a"/>
-      <site site="yz+_20b"/>
-    </spatial>
-    <spatial name="yz-" class="sma_tendon" springlength="0.132">
-      <site site="yz-_00a"/>
-      <site site="yz-_00b"/>
-      <site site="yz-_01a"/>
-      <site site="yz-_01b"/>
-      <site site="yz-_02a"/>
-      <site site="yz-_02b"/>
-      <site site="yz-_03a"/>
-      <site site="yz-_03b"/>
-      <site site="yz-_04a"/>
-      <site site="yz-_04b"/>
-      <site site="yz-_05a"/>
-      <site site="yz-_05b"/>
-      <site site="yz-_06a"/>
-      <site site="yz-_06b"/>
-      <site site="yz-_07a"/>
-      <site site="yz-_07b"/>
-      <site site="yz-_08a"/>
-      <site site="yz-_08b"/>
-      <site site="yz-_09a"/>
-      <site site="yz-_09b"/>
-      <site site="yz-_10a"/>
-      <site site="yz-_10b"/>
-      <site site="yz-_11a"/>
-      <site site="yz-_11b"/>
-      <site site="yz-_12a"/>
-      <site site="yz-_12b"/>
-      <site site="yz-_13a"/>
-      <site site="yz-_13b"/>
-      <site site="yz-_14a"/>
-      <site site="yz-_14b"/>
-      <site site="yz-_15a"/>
-      <site site="yz-_15b"/>
-      <site site="yz-_16a"/>
-      <site site="yz-_16b"/>
-      <site site="yz-_17a"/>
-      <site site="yz-_17b"/>
-      <site site="yz-_18a"/>
-      <site site="yz-_18b"/>
-      <site site="yz-_19a"/>
-      <site site="yz-_19b"/>
-      <site site="yz-_20a"/>
-      <site site="yz-_20b"/>
-    </spatial>
+    <fixed name="xz+" class="sma_tendon" springlength="0">
+      <joint joint="bend_xz_01" coef="-0.0012"/>
+      <joint joint="bend_xz_02" coef="-0.0012"/>
+      <joint joint="bend_xz_03" coef="-0.0012"/>
+      <joint joint="bend_xz_04" coef="-0.0012"/>
+      <joint joint="bend_xz_05" coef="-0.0012"/>
+      <joint joint="bend_xz_06" coef="-0.0012"/>
+      <joint joint="bend_xz_07" coef="-0.0012"/>
+      <joint joint="bend_xz_08" coef="-0.0012"/>
+      <joint joint="bend_xz_09" coef="-0.0012"/>
+      <joint joint="bend_xz_10" coef="-0.0012"/>
+      <joint joint="bend_xz_11" coef="-0.0012"/>
+      <joint joint="bend_xz_12" coef="-0.0012"/>
+      <joint joint="bend_xz_13" coef="-0.0012"/>
+      <joint joint="bend_xz_14" coef="-0.0012"/>
+      <joint joint="bend_xz_15" coef="-0.0012"/>
+      <joint joint="bend_xz_16" coef="-0.0012"/>
+      <joint joint="bend_xz_17" coef="-0.0012"/>
+      <joint joint="bend_xz_18" coef="-0.0012"/>
+      <joint joint="bend_xz_19" coef="-0.0012"/>
+      <joint joint="bend_xz_20" coef="-0.0012"/>
+    </fixed>
+    <fixed name="xz-" class="sma_tendon" springlength="0">
+      <joint joint="bend_xz_01" coef="0.0012"/>
+      <joint joint="bend_xz_02" coef="0.0012"/>
+      <joint joint="bend_xz_03" coef="0.0012"/>
+      <joint joint="bend_xz_04" coef="0.0012"/>
+      <joint joint="bend_xz_05" coef="0.0012"/>
+      <joint joint="bend_xz_06" coef="0.0012"/>
+      <joint joint="bend_xz_07" coef="0.0012"/>
+      <joint joint="bend_xz_08" coef="0.0012"/>
+      <joint joint="bend_xz_09" coef="0.0012"/>
+      <joint joint="bend_xz_10" coef="0.0012"/>
+      <joint joint="bend_xz_11" coef="0.0012"/>
+      <joint joint="bend_xz_12" coef="0.0012"/>
+      <joint joint="bend_xz_13" coef="0.0012"/>
+      <joint joint="bend_xz_14" coef="0.0012"/>
+      <joint joint="bend_xz_15" coef="0.0012"/>
+      <joint joint="bend_xz_16" coef="0.0012"/>
+      <joint joint="bend_xz_17" coef="0.0012"/>
+      <joint joint="bend_xz_18" coef="0.0012"/>
+      <joint joint="bend_xz_19" coef="0.0012"/>
+      <joint joint="bend_xz_20" coef="0.0012"/>
+    </fixed>
+    <fixed name="yz+" class="sma_tendon" springlength="0">
+      <joint joint="bend_yz_01" coef="-0.0012"/>
+      <joint joint="bend_yz_02" coef="-0.0012"/>
+      <joint joint="bend_yz_03" coef="-0.0012"/>
+      <joint joint="bend_yz_04" coef="-0.0012"/>
+      <joint joint="bend_yz_05" coef="-0.0012"/>
+      <joint joint="bend_yz_06" coef="-0.0012"/>
+      <joint joint="bend_yz_07" coef="-0.0012"/>
+      <joint joint="bend_yz_08" coef="-0.0012"/>
+      <joint joint="bend_yz_09" coef="-0.0012"/>
+      <joint joint="bend_yz_10" coef="-0.0012"/>
+      <joint joint="bend_yz_11" coef="-0.0012"/>
+      <joint joint="bend_yz_12" coef="-0.0012"/>
+      <joint joint="bend_yz_13" coef="-0.0012"/>
+      <joint joint="bend_yz_14" coef="-0.0012"/>
+      <joint joint="bend_yz_15" coef="-0.0012"/>
+      <joint joint="bend_yz_16" coef="-0.0012"/>
+      <joint joint="bend_yz_17" coef="-0.0012"/>
+      <joint joint="bend_yz_18" coef="-0.0012"/>
+      <joint joint="bend_yz_19" coef="-0.0012"/>
+      <joint joint="bend_yz_20" coef="-0.0012"/>
+    </fixed>
+    <fixed name="yz-" class="sma_tendon" springlength="0">
+      <joint joint="bend_yz_01" coef="0.0012"/>
+      <joint joint="bend_yz_02" coef="0.0012"/>
+      <joint joint="bend_yz_03" coef="0.0012"/>
+      <joint joint="bend_yz_04" coef="0.0012"/>
+      <joint joint="bend_yz_05" coef="0.0012"/>
+      <joint joint="bend_yz_06" coef="0.0012"/>
+      <joint joint="bend_yz_07" coef="0.0012"/>
+      <joint joint="bend_yz_08" coef="0.0012"/>
+      <joint joint="bend_yz_09" coef="0.0012"/>
+      <joint joint="bend_yz_10" coef="0.0012"/>
+      <joint joint="bend_yz_11" coef="0.0012"/>
+      <joint joint="bend_yz_12" coef="0.0012"/>
+      <joint joint="bend_yz_13" coef="0.0012"/>
+      <joint joint="bend_yz_14" coef="0.0012"/>
+      <joint joint="bend_yz_15" coef="0.0012"/>
+      <joint joint="bend_yz_16" coef="0.0012"/>
+      <joint joint="bend_yz_17" coef="0.0012"/>
+      <joint joint="bend_yz_18" coef="0.0012"/>
+      <joint joint="bend_yz_19" coef="0.0012"/>
+      <joint joint="bend_yz_20" coef="0.0012"/>
+    </fixed>
   </tendon>
 
   <actuator>

@@ -7,9 +7,13 @@ The tube is a chain of rigid links joined by hinge pairs (mujoco-modeling.md 3, 
 * each hinge has stiffness k = E I / l (the discrete Euler-Bernoulli beam) and stiffness-proportional
   damping b = tau k;
 * each link carries the hollow-tube inertia plus the mass of the sleeves and wires riding on it;
-* four spatial tendons ``xz+, xz-, yz+, yz-`` run from the base through two sites per link at offset
-  a, placed a gap d = factor * a * tan(theta_max / (2 N)) from each joint (closer sites lock on the
-  concave side, farther sites over-bend), and end at the tip;
+* four tendons ``xz+, xz-, yz+, yz-`` at offset a. By default (``tendon.routing = "fixed"``) MuJoCo
+  fixed tendons: a wire's length is l_0 - a times the sum of its plane's joint angles towards it,
+  thesis 2.9 (l = l_0 - a theta) exactly, so the moment a P is the same on every joint and the chain
+  settles to the arc. ``routing = "sites"`` builds spatial tendons from the base through two sites
+  per link, a gap d = factor * a * tan(theta_max / (2 N)) from each joint (closer sites lock on the
+  concave side, farther sites over-bend), ending at the tip: 1.45x the cost of ``mj_step`` and 0.3
+  deg over-bent at 90 deg (docs/decisions.md 2026-12-20);
 * tendon forces enter MuJoCo two ways, both present in the model: a ``motor`` actuator per tendon
   (gear -1, so ``ctrl`` = tension in N, pulling), and the tendon's own spring
   (``tendon_stiffness``, deadband ``tendon_lengthspring``), zero in the file and set each HRNN update
@@ -174,9 +178,10 @@ class CatheterClasses:
     Attributes:
         visual: massless, contact-free white capsules in geom group 1 (the tube and its assembly).
         bend: the hinge of a link pair, with the beam's stiffness k = EI/l and damping tau k.
-        tendon_site: the two routing sites per link and tendon (group 5, hidden by default).
+        tendon_site: the two routing sites per link and tendon of the ``sites`` routing (group 5,
+            hidden by default).
         frame_site: the named frames ``base``, ``tip``, ``tip_marker`` (group 4).
-        sma_tendon: the four spatial tendons (group 5).
+        sma_tendon: the four tendons (group 5).
         tension: the tendon motors (ctrl = tension [N], pulling).
     """
 
@@ -240,6 +245,7 @@ def build_catheter_spec(params: TwinParams, segments: int = 1) -> mujoco.MjSpec:
     ends = [sum(counts[: k + 1]) for k in range(segments)]
     names = segment_tendon_names(segments)
     a = params.tendon.offset_m
+    fixed = params.tendon.routing == "fixed"
     spec = mujoco.MjSpec()
     spec.modelname = "catheter"
     spec.compiler.autolimits = True
@@ -287,7 +293,7 @@ def build_catheter_spec(params: TwinParams, segments: int = 1) -> mujoco.MjSpec:
             _add_visual_capsule(body, classes.visual, f"body_{i:02d}", body_end, body_r)
         first, last = i == 0, i == n_links - 1
         for group, end in zip(names, ends, strict=True):
-            if i > end:
+            if fixed or i > end:
                 continue
             # a segment's tendons end mid-link after its last joint (the tip for the last one)
             end_z = length if last else (length / 2.0 if i == end else length - lay.site_gap_m)
@@ -316,15 +322,24 @@ def build_catheter_spec(params: TwinParams, segments: int = 1) -> mujoco.MjSpec:
             )
         parent = body
 
-    for t in (t for group in names for t in group):
-        ten = spec.add_tendon(classes.sma_tendon, name=t)
-        for s in sites[t]:
-            ten.wrap_site(s)
-        act = spec.add_actuator(
-            classes.tension, name=t, target=t, trntype=mujoco.mjtTrn.mjTRN_TENDON
-        )
-        act.set_to_motor()
-        act.gear[0] = -1.0  # set_to_motor resets the gear: positive ctrl pulls
+    for group, end in zip(names, ends, strict=True):
+        for t, base_name in zip(group, TENDON_NAMES, strict=True):
+            ten = spec.add_tendon(classes.sma_tendon, name=t)
+            if fixed:
+                # thesis 2.9: a wire at offset a shortens by a theta per joint bending towards it
+                dx, dy = TENDON_DIRECTIONS[base_name]
+                for i in range(1, end + 1):
+                    for plane, direction in (("xz", dx), ("yz", dy)):
+                        if direction:
+                            ten.wrap_joint(f"bend_{plane}_{i:02d}", -a * direction)
+            else:
+                for site in sites[t]:
+                    ten.wrap_site(site)
+            act = spec.add_actuator(
+                classes.tension, name=t, target=t, trntype=mujoco.mjtTrn.mjTRN_TENDON
+            )
+            act.set_to_motor()
+            act.gear[0] = -1.0  # set_to_motor resets the gear: positive ctrl pulls
 
     spec.add_numeric(name=SEGMENT_JOINTS_NUMERIC, data=[float(c) for c in counts])
     key = spec.add_key(name="straight")

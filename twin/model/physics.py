@@ -12,7 +12,7 @@ import numpy as np
 
 from twin.errors import PhysicsError
 
-__all__ = ["step", "check_state", "flush_subnormal_velocities"]
+__all__ = ["step", "check_state", "flush_subnormal_velocities", "tendon_jacobian"]
 
 _WARNING_NAMES = {
     int(w.value): name for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"
@@ -41,6 +41,25 @@ def step(model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
     start = float(data.time)
     mujoco.mj_step(model, data, nstep)
     check_state(model, data, since_s=start)
+
+
+def tendon_jacobian(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """d l / d q of every tendon, dense (ntendon, nv) [m/rad], as of the last ``mj_fwdPosition``.
+
+    MuJoCo keeps ``ten_J`` in compressed rows (``ten_J_rownnz``, ``ten_J_rowadr``,
+    ``ten_J_colind``). Where every tendon touches every degree of freedom (spatial tendons along
+    the whole chain) the compressed rows are the dense matrix and this is a view of MuJoCo's
+    buffer, current after every step; otherwise (fixed tendons, whose Jacobian is constant, or
+    segment tendons) a dense copy.
+    """
+    full = np.tile(np.arange(model.nv), model.ntendon)
+    if model.nJten == full.size and np.array_equal(model.ten_J_colind, full):
+        return data.ten_J.reshape(model.ntendon, model.nv)  # type: ignore[no-any-return]
+    dense = np.zeros((model.ntendon, model.nv))
+    mujoco.mju_sparse2dense(
+        dense, data.ten_J, model.ten_J_rownnz, model.ten_J_rowadr, model.ten_J_colind
+    )
+    return dense
 
 
 def flush_subnormal_velocities(data: mujoco.MjData, floor: float = 1e-200) -> None:

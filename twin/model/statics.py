@@ -82,8 +82,8 @@ def arc_check(
     Args:
         orientation: The rig's orientation to gravity to settle in (``rig.orientation``):
             ``"none"`` by default, since the analytic arc (2.8) has no weight; pass
-            ``params.rig.orientation`` for the parameters' own (tip-up: 47.3 deg instead of
-            45.1 deg at the 45 deg tension).
+            ``params.rig.orientation`` for the parameters' own (tip-up: 47.2 deg instead of
+            45.0 deg at the 45 deg tension).
     """
     params = params.replace(rig={"orientation": orientation})
     model = compile_scene(params)

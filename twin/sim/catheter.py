@@ -12,8 +12,8 @@ Each HRNN update (every ``loop.hrnn_update_steps`` physics steps):
    each sub-step's stress is solved on the load line of the structure (the chain and the other
    tendons' springs, :func:`twin.sma.coupling.structure_compliance`) to 0.05 MPa;
 4. the force enters MuJoCo as the tendon's own spring from the new linearisation (the 3.42 idea):
-   stiffness k = A / (C L) and a deadband spring length [0, l_straight - L (eps_p - X)], so
-   the tension is k (l - l_rest) when the wire is taut and zero when slack. MuJoCo re-evaluates the
+   stiffness k = A / (C L) and a deadband spring length [l_straight - L, l_straight - L (eps_p -
+   X)], so the tension is k (l - l_rest) when the wire is taut and zero when slack. MuJoCo re-evaluates the
    spring every physics step and integrates it implicitly (``discrete``), which is why the HRNN may
    run less often than the physics (mujoco-modeling.md section 6; docs/decisions.md).
 
@@ -40,9 +40,9 @@ import mujoco
 import numpy as np
 
 from twin import kinematics
-from twin.errors import InvalidInput
+from twin.errors import InvalidInput, ModelError
 from twin.model.builder import compile_scene
-from twin.model.physics import check_state, flush_subnormal_velocities
+from twin.model.physics import check_state, flush_subnormal_velocities, tendon_jacobian
 from twin.params import TENDON_NAMES, TwinParams
 from twin.sma.coupling import (
     STRESS_TOLERANCE_PA,
@@ -122,7 +122,6 @@ class Twin:
         self._max_step_k = params.loop.max_temperature_step_k
         # views into MuJoCo's buffers, which never move (attribute access builds a new view)
         self._ten_length = self.data.ten_length
-        self._ten_jacobian = self.data.ten_J.reshape(self.model.ntendon, self.model.nv)
         self._h = params.sim.timestep_s
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
@@ -132,7 +131,19 @@ class Twin:
         self._lengthspring = self.model.tendon_lengthspring
         self._rest_length = self._lengthspring[:, 1]
         mujoco.mj_forward(self.model, self.data)
+        # d l / d q: a view of MuJoCo's, or constant (fixed tendons, tendon.routing = "fixed")
+        self._ten_jacobian = tendon_jacobian(self.model, self.data)
+        if not np.shares_memory(self._ten_jacobian, self.data.ten_J) and np.any(
+            self.model.wrap_type != mujoco.mjtWrap.mjWRAP_JOINT
+        ):
+            raise ModelError(
+                "the Twin needs tendons that span the whole chain or fixed tendons "
+                "(tendon.routing); this model's tendon Jacobian is sparse and moves"
+            )
         self._straight_length_m = self.data.ten_length.copy()
+        # the springs' deadband starts below any length a wire can reach (a spatial tendon's
+        # length is near L, a fixed one's near 0): a slack wire never pushes
+        self._slack_floor_m = self._straight_length_m - self._length_m
         self._length_now_m = self._straight_length_m.copy()
         self.reset(seed)
 
@@ -284,7 +295,7 @@ class Twin:
             tmp *= self._length_m
             np.subtract(self._straight_length_m, tmp, out=self._rest_length)
             if self._coupling_stale:  # nothing else writes it within a run of updates
-                self._lengthspring[:, 0] = 0.0
+                self._lengthspring[:, 0] = self._slack_floor_m
             self._coupling_stale = False
         else:
             sigma = np.maximum((strain - x) / c, 0.0)
