@@ -217,10 +217,14 @@ def camera_planar_steps(tmp_path_factory):  # type: ignore[no-untyped-def]
 @pytest.mark.render
 def test_camera_planar_step_with_the_packaged_models(camera_planar_steps):
     """Thesis Fig 4.5 on the twin through the cameras, with the shipped models: the feed-forward
-    alone does not overshoot and never heats xz-; with the PI on the residual it meets the
-    thesis' step bars."""
+    alone rises within 7.5 s, does not overshoot, settles within 0.5 deg (measured 3.24 s, 0.58
+    deg, 0.38 deg on the fixed-tendon plant and its models; it settled 0.7 deg high on the
+    spatial-tendon one, docs/decisions.md 2026-12-20) and never heats xz-; with the PI on the
+    residual it meets the thesis' step bars."""
     ff, ffpi = camera_planar_steps["hrnn-ff"], camera_planar_steps["hrnn-ff+pi"]
+    assert ff["rise_time_s"] <= 7.5
     assert ff["overshoot_deg"] <= 1.0
+    assert ff["settled"] and ff["steady_state_error_theta_deg"] <= 0.5
     assert ff["energy_j"]["xz-"] == 0.0
     assert ffpi["rise_time_s"] <= 7.5
     assert ffpi["settled"] and ffpi["steady_state_error_theta_deg"] <= 0.5
@@ -241,9 +245,9 @@ def test_camera_planar_step_feed_forward_plus_pi_does_not_overshoot(camera_plana
 @pytest.mark.xfail(
     strict=True,
     reason="thesis Figs 4.10-4.12 (the PID heats xz+ more) came from the thesis PID's overshoot; "
-    "on the re-calibrated plant of issue 13 the thesis PID barely overshoots and xz+ peaks at "
-    "66.4 C against the feed-forward's 66.8 C, which settles 0.7 deg high, past its dead "
-    "zone (docs/decisions.md 2026-12-16; issue 11)",
+    "on the re-calibrated plant of issue 13 the thesis PID barely overshoots (0.09 deg) and xz+ "
+    "peaks at 66.50 C against the feed-forward's 66.74 C, though the feed-forward spends less "
+    "(28.6 J against 31.2 J over the four wires; docs/decisions.md 2026-12-20; issue 11)",
 )
 def test_camera_planar_step_feed_forward_keeps_xz_plus_cooler_than_the_pid(camera_planar_steps):
     ff, pid = camera_planar_steps["hrnn-ff"], camera_planar_steps["pid-thesis"]
