@@ -24,7 +24,12 @@ from scipy.special import expit
 
 from twin.model.physics import tendon_jacobian
 from twin.sim.catheter import Twin
-from twin.sma.coupling import install_prestrain, structure_compliance
+from twin.sma.coupling import (
+    CORRECTOR_ITERATIONS,
+    STRESS_TOLERANCE_PA,
+    install_prestrain,
+    structure_compliance,
+)
 from twin.sma.hrnn import ThreePhaseHRNN
 
 TOLERANCE_PA = 0.05e6
@@ -381,3 +386,210 @@ def numpy_advance(net: ThreePhaseHRNN, s: np.ndarray, t: np.ndarray, keep_slope:
         d_f += d_r
     if keep_slope:
         net._d_f_m[...] = d_f
+
+
+class PythonSeriesUpdate:
+    """The load-line solve as Python around the network's update (the Twin's before
+    ``twin.sma.load_line_kernel``, 2026-12-20): numpy's ``tanh`` and ``einsum`` sums, Newton and the
+    bracket in Python floats. The compiled solve is held against it.
+
+    Args:
+        hrnn: The network, advanced in place (series representation, one tendon axis).
+
+    Attributes:
+        lin: ``(C, X)`` of the present state, kept from the update that produced it; call
+            :meth:`refresh` after anything else changed the network.
+        updates: :meth:`update` calls so far.
+        evaluations: Network evaluations they took (the predictor's included; a corrector
+            round counts once however many tendons it re-evaluates): the solver's health,
+            ``evaluations / updates`` (``catheter-twin bench``:
+            ``loop_network_evaluations_per_update``).
+        tendon_evaluations: Single-tendon evaluations they took (the predictor counts every
+            tendon; a corrector round only the tendons still off the tolerance).
+    """
+
+    def __init__(self, hrnn: ThreePhaseHRNN) -> None:
+        self.hrnn = hrnn
+        self._before = np.empty_like(hrnn.phase_view())
+        self.lin = hrnn.linearisation_unchecked()
+        self.updates = 0
+        self.evaluations = 0
+        self.tendon_evaluations = 0
+        # the corrector re-evaluates only the tendons still off the tolerance, each through its
+        # view of the network (the others' states and results are those of the last round);
+        # tendon_views refuses a network without one tendon axis
+        self._tendons = hrnn.tendon_views()
+        self._stress_rows = np.zeros((len(self._tendons), 1))  # each tendon's (1, 1) input
+        self._tendon_inputs = [
+            (view.phase_view(), self._before[:, i], self._stress_rows[i : i + 1])
+            for i, view in enumerate(self._tendons)
+        ]
+
+    def refresh(self) -> tuple[np.ndarray, np.ndarray]:
+        """Recompute :attr:`lin` from the network's present state."""
+        self.lin = self.hrnn.linearisation_unchecked()
+        return self.lin
+
+    def update(
+        self,
+        strain: np.ndarray,
+        temperature_k: np.ndarray,
+        sigma0: np.ndarray,
+        compliance: np.ndarray | float = 0.0,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One HRNN update whose stress is consistent with the strain it produces.
+
+        The wire sits in a structure: a stress change d sigma moves its strain by -s d sigma
+        (``compliance`` s, :func:`structure_compliance`; 0 holds the strain). The update solves
+        sigma = g(sigma) = max(0, (eps - s (sigma - sigma0) - X(sigma)) / C(sigma)), the network
+        advanced at sigma from the present state (3.12/3.17, 3.19, 3.23), i.e. the quasi-static
+        point of the structure's load line at the new temperature (the thesis' PCB scheme,
+        equations.md 2). Holding the strain instead, a heated wire's stress rises along the
+        wire's own stiffness and the structure takes several updates to relax: the loop then lags
+        by a few HRNN periods (docs/decisions.md 2026-12-17).
+
+        Predictor: ``sigma0``, the stress of the present linearisation at ``strain``. If
+        |sigma0 - g(sigma0)| <= ``STRESS_TOLERANCE_PA`` it is used. Otherwise (the wire nearly
+        strain-controlled, a neuron in its sigmoid's flank) the explicit sigma(k-1) loop would
+        chatter (equations.md 2) and the rate-independent update keep the overshoot, so the
+        update is redone from the same state at the root of r = sigma - g(sigma). r increases
+        with sigma (more stress detwins more: X and C grow; dr/d sigma >= 1). Newton steps with
+        the network's own slope (:meth:`ThreePhaseHRNN.advance_slope_unchecked`) move each
+        tendon until |r| <= the tolerance, inside the bracket the signs of r have shown so far
+        (r(0) <= 0); a step that leaves the bracket, or a bracket that did not halve in two
+        moves, is a bisection instead (the rate-independent clamps give r kinks, where one
+        side's slope misleads). 2.5 evaluations on average, the predictor's included (the
+        Illinois regula falsi before it: 9.7; docs/decisions.md 2026-12-19).
+
+        Args:
+            strain: Tendon strains (4,) at the present positions.
+            temperature_k: Temperatures, shape (4, 1) (the neuron axis added).
+            sigma0: The predictor (4,).
+            compliance: s per tendon [1/Pa], or 0.
+
+        Returns:
+            The stress used, the predictor of the next update (g at the new state, whose
+            linearisation is left in ``lin``) and the strain the structure settles to,
+            eps - s (sigma - sigma0), the next sub-step's ``strain``.
+        """
+        hrnn = self.hrnn
+        self.updates += 1
+        np.copyto(self._before, hrnn.phase_view())
+        r, g, slope = self._residual(sigma0, strain, temperature_k, sigma0, compliance)
+        if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
+            return sigma0, g, strain
+        # per tendon: the bracket lo <= root <= hi (r(0) = -g(0) <= 0) and Newton's step in it
+        sigma = sigma0.tolist()
+        n = len(sigma)
+        lo, hi, lo_seen = [0.0] * n, [math.inf] * n, [False] * n
+        width_1, width_2 = [math.inf] * n, [math.inf] * n  # the bracket one and two moves ago
+        for _ in range(CORRECTOR_ITERATIONS):
+            moved = []
+            for i, (s_i, r_i, d_i) in enumerate(zip(sigma, r, slope, strict=True)):
+                if abs(r_i) <= STRESS_TOLERANCE_PA:
+                    continue
+                moved.append(i)
+                if r_i < 0.0:
+                    lo[i], lo_seen[i] = max(lo[i], s_i), True
+                else:
+                    hi[i] = min(hi[i], s_i)
+                step = s_i - r_i / d_i
+                if lo_seen[i] and hi[i] < math.inf:
+                    # bisect where Newton leaves the bracket or the bracket did not halve in two
+                    # moves (at a kink of the clamps one side's slope misleads: Brent's rule)
+                    width = hi[i] - lo[i]
+                    if not lo[i] < step < hi[i] or width > 0.5 * width_2[i]:
+                        step = 0.5 * (lo[i] + hi[i])
+                    width_1[i], width_2[i] = width, width_1[i]
+                elif step <= 0.0:  # above the root, nothing seen below: g(sigma) in [0, sigma)
+                    step = s_i - r_i
+                sigma[i] = step
+            self._correct(moved, sigma, strain, temperature_k, sigma0, compliance, r, g, slope)
+            if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
+                break
+        sigma_pa = np.array(sigma)
+        return sigma_pa, g, strain - compliance * (sigma_pa - sigma0)
+
+    def _correct(
+        self,
+        moved: list[int],
+        sigma: list[float],
+        strain: np.ndarray,
+        temperature_k: np.ndarray,
+        sigma0: np.ndarray,
+        compliance: np.ndarray | float,
+        r: list[float],
+        g: np.ndarray,
+        slope: list[float],
+    ) -> None:
+        """One corrector round: :meth:`_residual` for the ``moved`` tendons alone, each from the
+        update's start state at its new ``sigma``, written into ``r``, ``g``, ``slope`` and
+        :attr:`lin` (the other tendons keep the last round's: the same numbers, since their
+        inputs did not change)."""
+        self.evaluations += 1
+        self.tendon_evaluations += len(moved)
+        c_all, x_all = self.lin
+        for i in moved:
+            net = self._tendons[i]
+            phases, before, stress_row = self._tendon_inputs[i]
+            np.copyto(phases, before)
+            s_i = stress_row[0, 0] = sigma[i]
+            net.advance_slope_unchecked(stress_row, temperature_k[i : i + 1])
+            c, x, dc, dx = net.linearisation_with_slope_unchecked()
+            s = compliance if isinstance(compliance, float) else float(compliance[i])
+            r[i], g[i], slope[i] = _on_load_line(
+                float(strain[i]), s, s_i, float(sigma0[i]), float(c), float(x), float(dc),
+                float(dx),
+            )  # fmt: skip
+            c_all[i], x_all[i] = c, x
+
+    def _residual(
+        self,
+        sigma: np.ndarray,
+        strain: np.ndarray,
+        temperature_k: np.ndarray,
+        sigma0: np.ndarray,
+        compliance: np.ndarray | float,
+    ) -> tuple[list[float], np.ndarray, list[float]]:
+        """r = sigma - g(sigma) and dr/d sigma per tendon, the network advanced at ``sigma``
+        from its present state (left in :attr:`lin`), and g.
+
+        g = max(0, (eps - s (sigma - sigma0) - X) / C) gives dr/d sigma = 1 + (s + X' + g C') / C
+        where g > 0 and 1 where the wire is slack; X' >= 0 and C' >= 0
+        (:meth:`ThreePhaseHRNN.linearisation_slope_unchecked`), so r increases with sigma.
+        """
+        hrnn = self.hrnn
+        self.evaluations += 1
+        self.tendon_evaluations += len(sigma)
+        hrnn.advance_slope_unchecked(sigma[:, None], temperature_k)
+        c, x, dc, dx = hrnn.linearisation_with_slope_unchecked()
+        self.lin = c, x
+        n = len(sigma)
+        s_all = [compliance] * n if isinstance(compliance, float) else compliance.tolist()
+        r, g, slope = [], [], []
+        for values in zip(
+            strain.tolist(), s_all, sigma.tolist(), sigma0.tolist(), c.tolist(), x.tolist(),
+            dc.tolist(), dx.tolist(), strict=True,
+        ):  # fmt: skip
+            r_i, g_i, slope_i = _on_load_line(*values)
+            r.append(r_i)
+            g.append(g_i)
+            slope.append(slope_i)
+        return r, np.array(g), slope
+
+
+def _on_load_line(
+    strain: float,
+    compliance: float,
+    sigma: float,
+    sigma0: float,
+    c: float,
+    x: float,
+    dc: float,
+    dx: float,
+) -> tuple[float, float, float]:
+    """One tendon's r = sigma - g(sigma), g = max(0, (eps - s (sigma - sigma0) - X) / C) and
+    dr/d sigma = 1 + (s + X' + g C') / C where g > 0 (1 where the wire is slack), in float64."""
+    g = max((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
+    slope = 1.0 + (compliance + dx + g * dc) / c if g > 0.0 else 1.0
+    return sigma - g, g, slope

@@ -7,7 +7,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from reference_models import ReferenceLoop, independent_loop, trajectory_row
+from reference_models import PythonSeriesUpdate, ReferenceLoop, independent_loop, trajectory_row
 
 from twin.errors import InvalidInput
 from twin.model.physics import tendon_jacobian
@@ -176,21 +176,44 @@ def test_steady_bend_agrees_with_quasi_static_pcb_scheme(material, active, passi
 # --------------------------------------------------------------------------------------------
 
 
-def loop_log(tw: Twin) -> np.ndarray:
-    """Everything the loop leaves behind after a step, as one row."""
-    return np.concatenate(
-        [
-            tw.data.qpos,
-            tw.data.qvel,
-            tw.data.ctrl,
-            tw.stress_pa,
-            tw.thermal.temperature_k,
-            tw.hrnn.f_m.ravel(),
-            tw.hrnn.f_a.ravel(),
-            tw.model.tendon_stiffness,
-            tw.model.tendon_lengthspring.ravel(),
-        ]
-    )
+LOOP_STATE_TOLERANCE = {
+    # absolute: the compiled load-line solve rounds tanh and its sums in the last bits
+    # (twin/sma/load_line_kernel.py); measured over LOOP_SCENARIOS: qpos 1e-12 rad, qvel 1.2e-10
+    # rad/s, stress 1.4e-4 Pa, f_M+ 3.6e-11, f_A 1e-16, stiffness 4.7e-9 N/m, rest length 2e-14 m,
+    # temperatures equal. A planted error in a kernel is orders above these.
+    "qpos": 1e-10,
+    "qvel": 1e-8,
+    "ctrl": 1e-9,
+    "stress_pa": 1e-2,
+    "temperature_k": 0.0,
+    "f_m": 1e-9,
+    "f_a": 1e-14,
+    "tendon_stiffness": 1e-6,
+    "tendon_lengthspring": 1e-12,
+}
+
+
+def loop_log(tw: Twin) -> dict[str, np.ndarray]:
+    """Everything the loop leaves behind after a step."""
+    return {
+        "qpos": tw.data.qpos.copy(),
+        "qvel": tw.data.qvel.copy(),
+        "ctrl": tw.data.ctrl.copy(),
+        "stress_pa": tw.stress_pa.copy(),
+        "temperature_k": tw.thermal.temperature_k.copy(),
+        "f_m": tw.hrnn.f_m.ravel().copy(),
+        "f_a": tw.hrnn.f_a.ravel().copy(),
+        "tendon_stiffness": tw.model.tendon_stiffness.copy(),
+        "tendon_lengthspring": tw.model.tendon_lengthspring.ravel().copy(),
+    }
+
+
+def assert_same_loop_state(a: Twin, b: Twin, when: str = "") -> None:
+    """The two loops' states equal to the last bits (:data:`LOOP_STATE_TOLERANCE`)."""
+    got, want = loop_log(a), loop_log(b)
+    for key, tol in LOOP_STATE_TOLERANCE.items():
+        err = float(np.max(np.abs(got[key] - want[key]))) if got[key].size else 0.0
+        assert err <= tol, f"{when}{key} off by {err:.3g} (tolerance {tol:g})"
 
 
 def pulse_inputs(period_s: float, seconds: float, cycle_s: float = 10.0, current_a: float = 0.28):
@@ -221,21 +244,20 @@ LOOP_SCENARIOS = {
 
 
 @pytest.mark.parametrize("scenario", sorted(LOOP_SCENARIOS))
-def test_optimised_loop_matches_the_first_loop_bit_for_bit(scenario):
+def test_optimised_loop_matches_the_first_loop_to_the_last_bits(scenario):
     """The default material and scatter: every state the loop touches, after every period."""
     fast, slow = Twin(PARAMS, seed=0), Twin(PARAMS, seed=0)
     ref = ReferenceLoop(slow)
     ref.reset(0)
-    assert np.array_equal(loop_log(fast), loop_log(slow))
+    assert_same_loop_state(fast, slow, "start: ")
     for k, (kind, u) in enumerate(LOOP_SCENARIOS[scenario](fast.control_period_s)):
         fast.step(**{kind: u})
         ref.step(**{kind: u})
-        a, b = loop_log(fast), loop_log(slow)
-        assert np.array_equal(a, b), f"period {k}: max difference {np.max(np.abs(a - b))}"
+        assert_same_loop_state(fast, slow, f"period {k}: ")
     assert fast.time_s == slow.data.time
 
 
-def test_optimised_motor_coupling_matches_the_first_loop_bit_for_bit(material):
+def test_optimised_motor_coupling_matches_the_first_loop_to_the_last_bits(material):
     params = PARAMS.replace(loop={"coupling": "motor"})
     fast, slow = Twin(params, material, seed=2), Twin(params, material, seed=2)
     ref = ReferenceLoop(slow)
@@ -243,7 +265,7 @@ def test_optimised_motor_coupling_matches_the_first_loop_bit_for_bit(material):
     for kind, u in random_duty_inputs(fast.control_period_s, 1.0, seed=3, hold=10):
         fast.step(**{kind: u})
         ref.step(**{kind: u})
-        assert np.array_equal(loop_log(fast), loop_log(slow))
+        assert_same_loop_state(fast, slow)
 
 
 def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(material):
@@ -256,7 +278,7 @@ def test_loop_between_steps_sees_changes_made_to_the_network_and_springs(materia
         tw.model.tendon_lengthspring[:, 0] = 1e-3
     fast.step(np.array([0.5, 0.0, 0.0, 0.0]))
     ref.step(np.array([0.5, 0.0, 0.0, 0.0]))
-    assert np.array_equal(loop_log(fast), loop_log(slow))
+    assert_same_loop_state(fast, slow)
 
 
 # Recorded with ReferenceLoop (the loop as first written, commit 784d0ce, at the present physics
@@ -625,50 +647,73 @@ def test_structure_compliance_is_the_chains_settled_give_to_one_tendons_tension(
 
 def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():
     """20 s of heating, cooling and antagonistic pulls: every implicit update ends within the
-    0.05 MPa stress tolerance, in 2.5 network evaluations on average (measured 2.54, at most 7;
-    the Illinois regula falsi it replaced needed 9.7: docs/decisions.md 2026-12-19)."""
+    0.05 MPa stress tolerance, in 2.5 network evaluations on average (measured 2.06, at most 7;
+    the Illinois regula falsi it replaced needed 9.7: docs/decisions.md 2026-12-19). The
+    residual is recomputed here from the network's own (numpy) linearisation of the state the
+    compiled solve left, not taken from the solver."""
     tw = Twin(PARAMS, seed=0)
     implicit = tw._implicit
-    evaluate, correct = implicit._residual, implicit._correct
+    solve = implicit.update
     counts: list[int] = []
     tendons: list[int] = []
-    last_r: list[list[float]] = []
+    residuals: list[float] = []
 
-    def counted(*args, **kwargs):  # type: ignore[no-untyped-def]
-        counts[-1] += 1
-        tendons[-1] += 4
-        r, g, slope = evaluate(*args, **kwargs)
-        last_r[-1] = r
-        return r, g, slope
+    def solved(strain, temperature, sigma0, compliance):  # type: ignore[no-untyped-def]
+        e0, t0 = implicit.evaluations, implicit.tendon_evaluations
+        sigma, g, eps = solve(strain, temperature, sigma0, compliance)
+        counts.append(implicit.evaluations - e0)
+        tendons.append(implicit.tendon_evaluations - t0)
+        c, x = tw.hrnn.linearisation()
+        np.testing.assert_allclose(implicit.lin[0], c, rtol=1e-12)  # what the solver left
+        np.testing.assert_allclose(implicit.lin[1], x, rtol=1e-12)
+        g_state = np.maximum((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
+        np.testing.assert_allclose(g, g_state, rtol=1e-12, atol=1e-6)
+        residuals.append(float(np.max(np.abs(sigma - g_state))))
+        assert implicit.residual_pa == pytest.approx(residuals[-1], rel=1e-9, abs=1e-3)
+        return sigma, g, eps
 
-    def corrected(moved, sigma, strain, temperature, sigma0, compliance, r, g, slope):  # type: ignore[no-untyped-def]
-        # a round re-evaluates the tendons still off the tolerance, and only those
-        assert moved == [i for i, r_i in enumerate(r) if abs(r_i) > STRESS_TOLERANCE_PA]
-        counts[-1] += 1
-        tendons[-1] += len(moved)
-        correct(moved, sigma, strain, temperature, sigma0, compliance, r, g, slope)
-        last_r[-1] = r
-
-    solve = implicit.update
-
-    def solved(*args):  # type: ignore[no-untyped-def]
-        counts.append(0)
-        tendons.append(0)
-        last_r.append([])
-        return solve(*args)
-
-    implicit._residual, implicit._correct, implicit.update = counted, corrected, solved
-    updates0, evaluations0 = implicit.updates, implicit.evaluations
-    tendon_evaluations0 = implicit.tendon_evaluations
+    implicit.update = solved
+    updates0 = implicit.updates
     for k in range(1000):
         t = k * tw.control_period_s
         tw.step(np.array([0.75 * (t < 12), 0.3 * (5 < t < 15), 1.0 * (t > 14), 0.0]))
     assert len(counts) > 2000
-    assert max(max(map(abs, r)) for r in last_r) <= STRESS_TOLERANCE_PA
+    assert max(residuals) <= STRESS_TOLERANCE_PA
     assert np.mean(counts) < 3.0 and max(counts) <= 10, (np.mean(counts), max(counts))
-    # the solver's own counters (the bench's loop_network_evaluations_per_update) agree
     assert implicit.updates - updates0 == len(counts)
-    assert implicit.evaluations - evaluations0 == sum(counts)
-    assert implicit.tendon_evaluations - tendon_evaluations0 == sum(tendons)
     # the corrector rounds touch one or two tendons, not four (measured 6.7 of 10.2 per update)
     assert np.mean(tendons) < 0.7 * 4 * np.mean(counts), (np.mean(tendons), np.mean(counts))
+
+
+def test_the_compiled_load_line_solve_is_the_python_one_to_the_last_bits():
+    """Every update of 10 s of the loop, solved by the compiled kernel and, from the same state,
+    by the Python form it replaced (``reference_models.PythonSeriesUpdate``: numpy's tanh and
+    einsum, re-evaluating only the tendons off the tolerance): the same stresses to 1e-3 Pa
+    (measured 5e-7 Pa of ~1e8: the C library's tanh against numpy's), the same predictors,
+    strains and states, and the same rounds (a comparison at the bracket's edge may flip with the
+    last bit and take another path to the same root: measured 97.8 % equal)."""
+    tw = Twin(PARAMS, seed=0)
+    implicit = tw._implicit
+    solve = implicit.update
+    worst = {"sigma": 0.0, "g": 0.0, "eps": 0.0}
+    same_rounds: list[bool] = []
+
+    def both(strain, temperature, sigma0, compliance):  # type: ignore[no-untyped-def]
+        reference = PythonSeriesUpdate(tw.hrnn.copy())
+        e0 = implicit.evaluations
+        got = solve(strain, temperature, sigma0, compliance)
+        want = reference.update(strain, temperature, sigma0, compliance)
+        for key, a, b in zip(worst, got, want, strict=True):
+            worst[key] = max(worst[key], float(np.max(np.abs(a - b))))
+        same_rounds.append(implicit.evaluations - e0 == reference.evaluations)
+        np.testing.assert_allclose(tw.hrnn.f_m, reference.hrnn.f_m, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(tw.hrnn.f_a, reference.hrnn.f_a, rtol=0, atol=1e-12)
+        return got
+
+    implicit.update = both
+    for k in range(500):
+        t = k * tw.control_period_s
+        tw.step(np.array([0.75 * (t < 6), 0.3 * (2 < t < 8), 1.0 * (t > 7), 0.0]))
+    assert len(same_rounds) > 2000
+    assert worst["sigma"] < 1e-3 and worst["g"] < 1e-2 and worst["eps"] < 1e-15, worst
+    assert np.mean(same_rounds) > 0.95

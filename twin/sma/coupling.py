@@ -19,13 +19,12 @@ series HRNN tendon (thesis 3.19, 3.23) to a strain-controlled wire, as public AP
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from twin.errors import InvalidInput
 from twin.params import TENDON_NAMES, TwinParams
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.sma.load_line_kernel import solve_load_line as _solve_load_line
 
 __all__ = [
     "ImplicitSeriesUpdate",
@@ -168,24 +167,30 @@ class ImplicitSeriesUpdate:
             ``loop_network_evaluations_per_update``).
         tendon_evaluations: Single-tendon evaluations they took (the predictor counts every
             tendon; a corrector round only the tendons still off the tolerance).
+        residual_pa: The largest |sigma - g(sigma)| the last update left [Pa] (within
+            ``STRESS_TOLERANCE_PA`` unless ``CORRECTOR_ITERATIONS`` ran out).
     """
 
     def __init__(self, hrnn: ThreePhaseHRNN) -> None:
+        if len(hrnn.batch_shape) != 1:
+            raise InvalidInput(
+                "ImplicitSeriesUpdate: needs one tendon axis; this network's tendon shape is "
+                f"{hrnn.batch_shape}"
+            )
         self.hrnn = hrnn
+        n = hrnn.batch_shape[0]
         self._before = np.empty_like(hrnn.phase_view())
+        self._stress = np.empty(n)
+        self._g = np.empty(n)
+        self._c = np.empty(n)
+        self._x = np.empty(n)
+        self._compliance = np.zeros(n)
+        self._wd2 = np.array(np.broadcast_to(hrnn._wd2, (n,)), dtype=float)
         self.lin = hrnn.linearisation_unchecked()
         self.updates = 0
         self.evaluations = 0
         self.tendon_evaluations = 0
-        # the corrector re-evaluates only the tendons still off the tolerance, each through its
-        # view of the network (the others' states and results are those of the last round);
-        # tendon_views refuses a network without one tendon axis
-        self._tendons = hrnn.tendon_views()
-        self._stress_rows = np.zeros((len(self._tendons), 1))  # each tendon's (1, 1) input
-        self._tendon_inputs = [
-            (view.phase_view(), self._before[:, i], self._stress_rows[i : i + 1])
-            for i, view in enumerate(self._tendons)
-        ]
+        self.residual_pa = 0.0
 
     def refresh(self) -> tuple[np.ndarray, np.ndarray]:
         """Recompute :attr:`lin` from the network's present state."""
@@ -215,17 +220,18 @@ class ImplicitSeriesUpdate:
         strain-controlled, a neuron in its sigmoid's flank) the explicit sigma(k-1) loop would
         chatter (equations.md 2) and the rate-independent update keep the overshoot, so the
         update is redone from the same state at the root of r = sigma - g(sigma). r increases
-        with sigma (more stress detwins more: X and C grow; dr/d sigma >= 1). Newton steps with
-        the network's own slope (:meth:`ThreePhaseHRNN.advance_slope_unchecked`) move each
-        tendon until |r| <= the tolerance, inside the bracket the signs of r have shown so far
-        (r(0) <= 0); a step that leaves the bracket, or a bracket that did not halve in two
-        moves, is a bisection instead (the rate-independent clamps give r kinks, where one
-        side's slope misleads). 2.5 evaluations on average, the predictor's included (the
-        Illinois regula falsi before it: 9.7; docs/decisions.md 2026-12-19).
+        with sigma (more stress detwins more: X and C grow; dr/d sigma = 1 + (s + X' + g C') / C
+        >= 1 where g > 0, 1 where the wire is slack). Newton steps with the network's own slope
+        move each tendon until |r| <= the tolerance, inside the bracket the signs of r have
+        shown so far (r(0) <= 0); a step that leaves the bracket, or a bracket that did not
+        halve in two moves, is a bisection instead (the rate-independent clamps give r kinks,
+        where one side's slope misleads). 2.5 evaluations on average, the predictor's included
+        (the Illinois regula falsi before it: 9.7; docs/decisions.md 2026-12-19). The solve is
+        one compiled call, :func:`twin.sma.load_line_kernel.solve_load_line`.
 
         Args:
             strain: Tendon strains (4,) at the present positions.
-            temperature_k: Temperatures, shape (4, 1) (the neuron axis added).
+            temperature_k: Temperatures, shape (4, 1) (the neuron axis added) or (4,).
             sigma0: The predictor (4,).
             compliance: s per tendon [1/Pa], or 0.
 
@@ -236,122 +242,25 @@ class ImplicitSeriesUpdate:
         """
         hrnn = self.hrnn
         self.updates += 1
-        np.copyto(self._before, hrnn.phase_view())
-        r, g, slope = self._residual(sigma0, strain, temperature_k, sigma0, compliance)
-        if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
-            return sigma0, g, strain
-        # per tendon: the bracket lo <= root <= hi (r(0) = -g(0) <= 0) and Newton's step in it
-        sigma = sigma0.tolist()
-        n = len(sigma)
-        lo, hi, lo_seen = [0.0] * n, [math.inf] * n, [False] * n
-        width_1, width_2 = [math.inf] * n, [math.inf] * n  # the bracket one and two moves ago
-        for _ in range(CORRECTOR_ITERATIONS):
-            moved = []
-            for i, (s_i, r_i, d_i) in enumerate(zip(sigma, r, slope, strict=True)):
-                if abs(r_i) <= STRESS_TOLERANCE_PA:
-                    continue
-                moved.append(i)
-                if r_i < 0.0:
-                    lo[i], lo_seen[i] = max(lo[i], s_i), True
-                else:
-                    hi[i] = min(hi[i], s_i)
-                step = s_i - r_i / d_i
-                if lo_seen[i] and hi[i] < math.inf:
-                    # bisect where Newton leaves the bracket or the bracket did not halve in two
-                    # moves (at a kink of the clamps one side's slope misleads: Brent's rule)
-                    width = hi[i] - lo[i]
-                    if not lo[i] < step < hi[i] or width > 0.5 * width_2[i]:
-                        step = 0.5 * (lo[i] + hi[i])
-                    width_1[i], width_2[i] = width, width_1[i]
-                elif step <= 0.0:  # above the root, nothing seen below: g(sigma) in [0, sigma)
-                    step = s_i - r_i
-                sigma[i] = step
-            self._correct(moved, sigma, strain, temperature_k, sigma0, compliance, r, g, slope)
-            if not max(map(abs, r)) > STRESS_TOLERANCE_PA:
-                break
-        sigma_pa = np.array(sigma)
-        return sigma_pa, g, strain - compliance * (sigma_pa - sigma0)
-
-    def _correct(
-        self,
-        moved: list[int],
-        sigma: list[float],
-        strain: np.ndarray,
-        temperature_k: np.ndarray,
-        sigma0: np.ndarray,
-        compliance: np.ndarray | float,
-        r: list[float],
-        g: np.ndarray,
-        slope: list[float],
-    ) -> None:
-        """One corrector round: :meth:`_residual` for the ``moved`` tendons alone, each from the
-        update's start state at its new ``sigma``, written into ``r``, ``g``, ``slope`` and
-        :attr:`lin` (the other tendons keep the last round's: the same numbers, since their
-        inputs did not change)."""
-        self.evaluations += 1
-        self.tendon_evaluations += len(moved)
-        c_all, x_all = self.lin
-        for i in moved:
-            net = self._tendons[i]
-            phases, before, stress_row = self._tendon_inputs[i]
-            np.copyto(phases, before)
-            s_i = stress_row[0, 0] = sigma[i]
-            net.advance_slope_unchecked(stress_row, temperature_k[i : i + 1])
-            c, x, dc, dx = net.linearisation_with_slope_unchecked()
-            s = compliance if isinstance(compliance, float) else float(compliance[i])
-            r[i], g[i], slope[i] = _on_load_line(
-                float(strain[i]), s, s_i, float(sigma0[i]), float(c), float(x), float(dc),
-                float(dx),
-            )  # fmt: skip
-            c_all[i], x_all[i] = c, x
-
-    def _residual(
-        self,
-        sigma: np.ndarray,
-        strain: np.ndarray,
-        temperature_k: np.ndarray,
-        sigma0: np.ndarray,
-        compliance: np.ndarray | float,
-    ) -> tuple[list[float], np.ndarray, list[float]]:
-        """r = sigma - g(sigma) and dr/d sigma per tendon, the network advanced at ``sigma``
-        from its present state (left in :attr:`lin`), and g.
-
-        g = max(0, (eps - s (sigma - sigma0) - X) / C) gives dr/d sigma = 1 + (s + X' + g C') / C
-        where g > 0 and 1 where the wire is slack; X' >= 0 and C' >= 0
-        (:meth:`ThreePhaseHRNN.linearisation_slope_unchecked`), so r increases with sigma.
-        """
-        hrnn = self.hrnn
-        self.evaluations += 1
-        self.tendon_evaluations += len(sigma)
-        hrnn.advance_slope_unchecked(sigma[:, None], temperature_k)
-        c, x, dc, dx = hrnn.linearisation_with_slope_unchecked()
-        self.lin = c, x
-        n = len(sigma)
-        s_all = [compliance] * n if isinstance(compliance, float) else compliance.tolist()
-        r, g, slope = [], [], []
-        for values in zip(
-            strain.tolist(), s_all, sigma.tolist(), sigma0.tolist(), c.tolist(), x.tolist(),
-            dc.tolist(), dx.tolist(), strict=True,
-        ):  # fmt: skip
-            r_i, g_i, slope_i = _on_load_line(*values)
-            r.append(r_i)
-            g.append(g_i)
-            slope.append(slope_i)
-        return r, np.array(g), slope
-
-
-def _on_load_line(
-    strain: float,
-    compliance: float,
-    sigma: float,
-    sigma0: float,
-    c: float,
-    x: float,
-    dc: float,
-    dx: float,
-) -> tuple[float, float, float]:
-    """One tendon's r = sigma - g(sigma), g = max(0, (eps - s (sigma - sigma0) - X) / C) and
-    dr/d sigma = 1 + (s + X' + g C') / C where g > 0 (1 where the wire is slack), in float64."""
-    g = max((strain - compliance * (sigma - sigma0) - x) / c, 0.0)
-    slope = 1.0 + (compliance + dx + g * dc) / c if g > 0.0 else 1.0
-    return sigma - g, g, slope
+        state = hrnn._state
+        before = self._before
+        np.copyto(before, state[:2])
+        if isinstance(compliance, float):
+            s = self._compliance
+            s[:] = compliance
+        else:
+            s = compliance
+        sigma, g, c, x = self._stress, self._g, self._c, self._x
+        evaluations, tendon_evaluations, self.residual_pa = _solve_load_line(
+            strain, temperature_k.reshape(-1), sigma0, s, before, state, hrnn._tf, hrnn._af,
+            hrnn._s0, hrnn._half_chi_width, hrnn._w2, hrnn._c_const, self._wd2,
+            hrnn._dinv, hrnn._eps_t, hrnn._half_chi_m, hrnn._half_chi_a, hrnn._quarter_chi_m,
+            hrnn._rate_independent, STRESS_TOLERANCE_PA, CORRECTOR_ITERATIONS, sigma, g, c, x,
+        )  # fmt: skip
+        self.evaluations += evaluations
+        self.tendon_evaluations += tendon_evaluations
+        self.lin = c.copy(), x.copy()
+        sigma_pa = sigma.copy()
+        if evaluations == 1:  # the predictor held: the strain is the one given
+            return sigma_pa, g.copy(), strain
+        return sigma_pa, g.copy(), strain - s * (sigma_pa - sigma0)

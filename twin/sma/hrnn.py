@@ -570,8 +570,9 @@ class ThreePhaseHRNN:
         :meth:`linearisation_unchecked`, ...) advances tendon i of this network and leaves the
         others alone, with the arithmetic of a whole update (element-wise, and each tendon's sums
         over the same neurons in the same order: bit for bit, ``tests/test_hrnn.py``). A solver
-        can so re-evaluate only the tendons it has not converged yet
-        (:class:`twin.sma.coupling.ImplicitSeriesUpdate`). A view's ``neurons`` are tendon i's.
+        can so re-evaluate only the tendons it has not converged yet (the Python load-line solve
+        of ``tests/reference_models.py``; the Twin's is compiled whole,
+        :mod:`twin.sma.load_line_kernel`). A view's ``neurons`` are tendon i's.
         """
         if len(self._batch) != 1:
             raise InvalidInput(
