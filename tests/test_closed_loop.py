@@ -179,7 +179,8 @@ AMBIENT_REDRAWS_K = (0.0, 1e-9, 2e-9)
 the plant's last bits. The tuned PI's circle error is a random variable of those bits (its
 chattering duty and the cameras' pixels make the loop chaotic): over these three offsets the seed-0
 PI gave RMS theta 0.999 / 0.803 / 0.949 deg, and on seeds 1 and 2 single draws reached 1.022 and
-1.158 (docs/decisions.md 2026-12-20). Issue 6's bars are therefore held by the median of the three
+1.158 (docs/decisions.md 2026-12-20; on the fixed-tendon plant with the compiled solve 0.874 /
+0.937 / 0.920, docs/controllers.md). Issue 6's bars are therefore held by the median of the three
 draws; another CPU's rounding redraws each run, not the median's verdict."""
 
 
@@ -201,8 +202,8 @@ def test_camera_circle_meets_the_tracking_bars(tmp_path, name):
     ]
     theta = [s["rms_error_theta_deg"] for s in runs]
     phi = [s["rms_error_phi_deg"] for s in runs]
-    assert float(np.median(theta)) <= 1.0, theta  # measured 0.949 (pi), 0.920 (pid)
-    assert float(np.median(phi)) <= 2.0, phi  # measured 1.756, 1.790
+    assert float(np.median(theta)) <= 1.0, theta  # measured 0.920 (pi), 0.853 (pid)
+    assert float(np.median(phi)) <= 2.0, phi  # measured 1.625, 1.745 (2026-12-20)
     for summary in runs:
         assert max(summary["max_temperature_c"].values()) < PARAMS.thermal.temperature_limit_c
 
