@@ -23,10 +23,9 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["solve_load_line", "SATURATED"]
+from twin.sma.hrnn_kernel import SATURATED
 
-SATURATED = 22.0
-"""|z/2| from which tanh(z/2) is +-1 in float64 (1 - tanh(22) is 1e-19, below half an ulp of 1)."""
+__all__ = ["solve_load_line"]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
