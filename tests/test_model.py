@@ -11,7 +11,7 @@ import pytest
 
 from twin import kinematics as K
 from twin.app.commands.model import structural_counts
-from twin.errors import ModelError, PhysicsError
+from twin.errors import InvalidParameter, ModelError, PhysicsError
 from twin.model.builder import (
     catheter_xml,
     chain_layout,
@@ -153,6 +153,11 @@ def test_fixed_tendons_bend_to_the_analytic_angle_and_sites_within_half_a_percen
     assert fixed.tip_error_percent_l < 0.06
     assert 90.1 < sites.theta_deg < 90.45
     assert fixed.tip_error_percent_l < sites.tip_error_percent_l / 3
+
+
+def test_an_unknown_tendon_routing_is_refused_naming_the_choices():
+    with pytest.raises(InvalidParameter, match="tendon.routing = 'bogus': expected one of sites"):
+        PARAMS.replace(tendon={"routing": "bogus"})
 
 
 def test_a_fixed_tendon_is_minus_a_times_its_planes_joint_angles():
