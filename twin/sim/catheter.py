@@ -13,9 +13,10 @@ Each HRNN update (every ``loop.hrnn_update_steps`` physics steps):
    tendons' springs, :func:`twin.sma.coupling.structure_compliance`) to 0.05 MPa;
 4. the force enters MuJoCo as the tendon's own spring from the new linearisation (the 3.42 idea):
    stiffness k = A / (C L) and a deadband spring length [l_straight - L, l_straight - L (eps_p -
-   X)], so the tension is k (l - l_rest) when the wire is taut and zero when slack. MuJoCo re-evaluates the
-   spring every physics step and integrates it implicitly (``discrete``), which is why the HRNN may
-   run less often than the physics (mujoco-modeling.md section 6; docs/decisions.md).
+   X)], so the tension is k (l - l_rest) when the wire is taut and zero when slack. MuJoCo
+   re-evaluates the spring every physics step and integrates it implicitly (``discrete``), which
+   is why the HRNN may run less often than the physics (mujoco-modeling.md section 6;
+   docs/decisions.md).
 
 ``coupling = "motor"`` instead writes the HRNN tension sigma A to the tendon motors (the simplest
 coupling, kept to measure against; it needs an HRNN update every physics step).
