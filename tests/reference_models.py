@@ -391,21 +391,8 @@ def numpy_advance(net: ThreePhaseHRNN, s: np.ndarray, t: np.ndarray, keep_slope:
 class PythonSeriesUpdate:
     """The load-line solve as Python around the network's update (the Twin's before
     ``twin.sma.load_line_kernel``, 2026-12-20): numpy's ``tanh`` and ``einsum`` sums, Newton and the
-    bracket in Python floats. The compiled solve is held against it.
-
-    Args:
-        hrnn: The network, advanced in place (series representation, one tendon axis).
-
-    Attributes:
-        lin: ``(C, X)`` of the present state, kept from the update that produced it; call
-            :meth:`refresh` after anything else changed the network.
-        updates: :meth:`update` calls so far.
-        evaluations: Network evaluations they took (the predictor's included; a corrector
-            round counts once however many tendons it re-evaluates): the solver's health,
-            ``evaluations / updates`` (``catheter-twin bench``:
-            ``loop_network_evaluations_per_update``).
-        tendon_evaluations: Single-tendon evaluations they took (the predictor counts every
-            tendon; a corrector round only the tendons still off the tolerance).
+    bracket in Python floats. The compiled solve is held against it. Its constructor, attributes
+    and :meth:`update` are those of :class:`twin.sma.coupling.ImplicitSeriesUpdate`.
     """
 
     def __init__(self, hrnn: ThreePhaseHRNN) -> None:
@@ -425,11 +412,6 @@ class PythonSeriesUpdate:
             for i, view in enumerate(self._tendons)
         ]
 
-    def refresh(self) -> tuple[np.ndarray, np.ndarray]:
-        """Recompute :attr:`lin` from the network's present state."""
-        self.lin = self.hrnn.linearisation_unchecked()
-        return self.lin
-
     def update(
         self,
         strain: np.ndarray,
@@ -437,41 +419,10 @@ class PythonSeriesUpdate:
         sigma0: np.ndarray,
         compliance: np.ndarray | float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One HRNN update whose stress is consistent with the strain it produces.
-
-        The wire sits in a structure: a stress change d sigma moves its strain by -s d sigma
-        (``compliance`` s, :func:`structure_compliance`; 0 holds the strain). The update solves
-        sigma = g(sigma) = max(0, (eps - s (sigma - sigma0) - X(sigma)) / C(sigma)), the network
-        advanced at sigma from the present state (3.12/3.17, 3.19, 3.23), i.e. the quasi-static
-        point of the structure's load line at the new temperature (the thesis' PCB scheme,
-        equations.md 2). Holding the strain instead, a heated wire's stress rises along the
-        wire's own stiffness and the structure takes several updates to relax: the loop then lags
-        by a few HRNN periods (docs/decisions.md 2026-12-17).
-
-        Predictor: ``sigma0``, the stress of the present linearisation at ``strain``. If
-        |sigma0 - g(sigma0)| <= ``STRESS_TOLERANCE_PA`` it is used. Otherwise (the wire nearly
-        strain-controlled, a neuron in its sigmoid's flank) the explicit sigma(k-1) loop would
-        chatter (equations.md 2) and the rate-independent update keep the overshoot, so the
-        update is redone from the same state at the root of r = sigma - g(sigma). r increases
-        with sigma (more stress detwins more: X and C grow; dr/d sigma >= 1). Newton steps with
-        the network's own slope (:meth:`ThreePhaseHRNN.advance_slope_unchecked`) move each
-        tendon until |r| <= the tolerance, inside the bracket the signs of r have shown so far
-        (r(0) <= 0); a step that leaves the bracket, or a bracket that did not halve in two
-        moves, is a bisection instead (the rate-independent clamps give r kinks, where one
-        side's slope misleads). 2.5 evaluations on average, the predictor's included (the
-        Illinois regula falsi before it: 9.7; docs/decisions.md 2026-12-19).
-
-        Args:
-            strain: Tendon strains (4,) at the present positions.
-            temperature_k: Temperatures, shape (4, 1) (the neuron axis added).
-            sigma0: The predictor (4,).
-            compliance: s per tendon [1/Pa], or 0.
-
-        Returns:
-            The stress used, the predictor of the next update (g at the new state, whose
-            linearisation is left in ``lin``) and the strain the structure settles to,
-            eps - s (sigma - sigma0), the next sub-step's ``strain``.
-        """
+        """:meth:`twin.sma.coupling.ImplicitSeriesUpdate.update`, in Python: the predictor, then
+        per tendon Newton inside the residual's bracket (bisecting where Newton leaves it or it
+        does not halve in two moves), each round re-evaluating only the tendons off the tolerance
+        through their :meth:`ThreePhaseHRNN.tendon_views`."""
         hrnn = self.hrnn
         self.updates += 1
         np.copyto(self._before, hrnn.phase_view())

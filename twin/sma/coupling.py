@@ -261,6 +261,5 @@ class ImplicitSeriesUpdate:
         self.tendon_evaluations += tendon_evaluations
         self.lin = c.copy(), x.copy()
         sigma_pa = sigma.copy()
-        if evaluations == 1:  # the predictor held: the strain is the one given
-            return sigma_pa, g.copy(), strain
+        # where the predictor held, sigma_pa - sigma0 is +0 and the strain is the one given
         return sigma_pa, g.copy(), strain - s * (sigma_pa - sigma0)
