@@ -176,15 +176,34 @@ def test_detwinned_martensite_below_t_f_keeps_its_strain_at_zero_stress():
 # ------------------------------------------------------------------------------------------
 
 
+def _reverse_sigmoid(nz: ThreePhaseNeurons, stress_pa: float, t_k: float, f_a: np.ndarray):
+    """S_r = S(chi_m (sigma - sigma_r)), sigma_r = sigma_M+/- + a_f (T - T_f) f_A(k-1) - Delta
+    sigma (3.12, 3.17, 3.18 with 3.20-3.22): the share of f_M+ a neuron keeps in one update."""
+    sigma_r = nz.sigma_twinned_pa + nz.slope_pa_k * (t_k - nz.temperature_f_k) * f_a - nz.width_pa
+    return 0.5 * (1.0 + np.tanh(0.5 * nz.chi_m_per_pa * (stress_pa - sigma_r)))
+
+
 @settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 10_000), stress=st.floats(0.0, 3e8))
-@example(seed=67, stress=0.0)  # found by hypothesis: bleed of a nearly empty M+ at zero stress
-def test_slow_temperature_ramp_gives_monotone_strain_on_each_branch(seed, stress):
-    h = ThreePhaseHRNN(random_neurons(seed, n=40))
+@given(
+    seed=st.integers(0, 10_000),
+    stress=st.floats(0.0, 3e8),
+    rule=st.sampled_from(["thesis", "rate_independent"]),
+)
+@example(seed=67, stress=0.0, rule="thesis")  # found by hypothesis: a nearly empty M+ at zero stress
+@example(seed=228, stress=0.0, rule="thesis")  # found by hypothesis: 39 % M+ left at the peak
+def test_slow_temperature_ramp_gives_monotone_strain_on_each_branch(seed, stress, rule):
+    nz = random_neurons(seed, n=40).replace(update_rule=rule)
+    h = ThreePhaseHRNN(nz)
     h.reset(C0 + 20.0, stress, state="detwinned")
     heat = np.arange(C0 + 20.0, C0 + 110.0, 0.1)
     strains = []
-    for t in np.concatenate([heat, heat[::-1]]):
+    kept = np.ones(40)  # product over cooling of the share of f_M+ each neuron keeps
+    for i, t in enumerate(np.concatenate([heat, heat[::-1]])):
+        if i == heat.size:
+            f_m_peak = h.f_m.copy()
+        if i >= heat.size:
+            s_r = _reverse_sigmoid(nz, stress, t, h.f_a)
+            kept = kept * s_r if rule == "thesis" else np.minimum(kept, s_r)
         h.update(stress, t)
         strains.append(float(h.strain(stress)))
     e = np.array(strains)
@@ -194,10 +213,18 @@ def test_slow_temperature_ramp_gives_monotone_strain_on_each_branch(seed, stress
         # reversal (a monotone transient); chatter would alternate the sign of the steps.
         changes = int(np.count_nonzero(signs[1:] != signs[:-1]))
         assert changes <= 1, f"{name} branch changes direction {changes} times"
-    # Cooling never recovers less than heating gave. At zero stress a neuron left a trace of M+
-    # (f_M+ ~ 5e-4) keeps bleeding it (3.12 is a relay only as chi -> inf): allow 0.1 % of eps_T.
-    assert e[-1] >= e[heat.size - 1] - 1e-3 * 0.053
     assert e[heat.size - 1] < e[0]  # heating recovers strain
+    # Cooling gives back no less than heating left, except the M+ a neuron whose reverse sigmoid
+    # was not yet saturated still converts: the thesis rule (3.12) keeps f_M+ S_r per update (a
+    # relay only as chi_m -> inf; heating that stops near a neuron's reverse threshold leaves it
+    # draining on the way down), the rate-independent one keeps min(f_M+, S_r). A neuron whose
+    # S_r stayed at 1 must lose nothing.
+    w2 = nz.weight**2
+    if rule == "thesis":
+        allowed = np.sum(w2 * nz.transformation_strain * f_m_peak * (1.0 - kept))
+    else:
+        allowed = np.sum(w2 * nz.transformation_strain * np.maximum(f_m_peak - kept, 0.0))
+    assert e[heat.size - 1] - e[-1] <= allowed * (1.0 + 1e-9) + 1e-12
 
 
 # ------------------------------------------------------------------------------------------
