@@ -189,7 +189,7 @@ def _reverse_sigmoid(nz: ThreePhaseNeurons, stress_pa: float, t_k: float, f_a: n
     stress=st.floats(0.0, 3e8),
     rule=st.sampled_from(["thesis", "rate_independent"]),
 )
-@example(seed=67, stress=0.0, rule="thesis")  # found by hypothesis: a nearly empty M+ at zero stress
+@example(seed=67, stress=0.0, rule="thesis")  # found by hypothesis: a trace of M+ at zero stress
 @example(seed=228, stress=0.0, rule="thesis")  # found by hypothesis: 39 % M+ left at the peak
 def test_slow_temperature_ramp_gives_monotone_strain_on_each_branch(seed, stress, rule):
     nz = random_neurons(seed, n=40).replace(update_rule=rule)
