@@ -8,6 +8,8 @@ form, fused buffers, cached ZOH rows) cannot also be in the reference.
 - :class:`ReferenceThreePhaseHRNN`: equations 3.12-3.19, 3.23 (equations.md 1.5), T_r = T_f.
 - :class:`ReferenceTwoLagThermal`: equation 2.22 as the linear system ``dz/dt = A z + B j``,
   discretised with ``scipy.linalg.expm`` of the augmented matrix (exact for a held ``j``).
+- :func:`reference_structure_compliance`: the load line's slope by Woodbury in numpy (LAPACK
+  solve), the form the compiled ``twin.sma.load_line_kernel.load_line_compliance`` replaced.
 - :class:`ReferenceLoop`: the twin's plugin loop as first written, on whatever network and thermal
   model the Twin it drives holds (its own kernels, or the two above).
 """
@@ -28,12 +30,25 @@ from twin.sma.coupling import (
     CORRECTOR_ITERATIONS,
     STRESS_TOLERANCE_PA,
     install_prestrain,
-    structure_compliance,
 )
 from twin.sma.hrnn import ThreePhaseHRNN
 
 TOLERANCE_PA = 0.05e6
 """The coupling's stress tolerance (``twin.sma.coupling.STRESS_TOLERANCE_PA``)."""
+
+
+def reference_structure_compliance(  # type: ignore[no-untyped-def]
+    jacobian, dof_stiffness, tendon_stiffness_n_m, area_m2, length_m
+) -> np.ndarray:
+    """See :func:`twin.sma.coupling.structure_compliance`: M = P - P K^1/2 (I + K^1/2 P K^1/2)^-1
+    K^1/2 P with P = J D^-1 J^T, then m_ii / (1 - k_i m_ii), in numpy."""
+    p = (jacobian / dof_stiffness) @ jacobian.T
+    k = np.asarray(tendon_stiffness_n_m, dtype=float)
+    kh = np.sqrt(k)
+    pk = p * kh
+    inner = kh[:, None] * pk + np.eye(len(k))
+    m = (p - pk @ np.linalg.solve(inner, pk.T)).diagonal()
+    return m / (1.0 - k * m) * (area_m2 / length_m)
 
 
 @dataclass
@@ -214,7 +229,7 @@ class ReferenceLoop:
             if tw.params.loop.coupling == "spring"
             else np.zeros(4)
         )
-        compliance = structure_compliance(
+        compliance = reference_structure_compliance(
             tendon_jacobian(m, d),
             m.jnt_stiffness[m.dof_jntid],
             stiffness,

@@ -7,7 +7,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from reference_models import PythonSeriesUpdate, ReferenceLoop, independent_loop, trajectory_row
+from reference_models import (
+    PythonSeriesUpdate,
+    ReferenceLoop,
+    independent_loop,
+    reference_structure_compliance,
+    trajectory_row,
+)
 
 from twin.errors import InvalidInput
 from twin.model.physics import tendon_jacobian
@@ -643,6 +649,38 @@ def test_structure_compliance_is_the_chains_settled_give_to_one_tendons_tension(
     with_own = structure_compliance(jacobian, dof_stiffness, model.tendon_stiffness, area, length)
     assert with_own[0] == pytest.approx(measured_s[0], rel=1e-9)
     assert measured_s[0] < 0.5 * measured_s[1]  # the antagonist's spring stiffens the chain
+
+
+@pytest.mark.parametrize("routing", ["fixed", "sites"])
+def test_the_compiled_compliance_is_the_numpy_woodbury_form(routing):
+    """The compiled Cholesky form of :func:`structure_compliance` against the numpy Woodbury
+    form with LAPACK's solve (``tests/reference_models.py``), on the chain's own Jacobian (bent,
+    for the spatial tendons) and random springs, slack wires included: 1e-12 relative."""
+    tw = Twin(PARAMS.replace(tendon={"routing": routing}), seed=0)
+    for _ in range(100):  # bent: a spatial tendon's Jacobian moves with the pose
+        tw.step(np.array([1.0, 0.0, 0.4, 0.0]))
+    model, data = tw.model, tw.data
+    jacobian = tendon_jacobian(model, data).copy()
+    dof_stiffness = model.jnt_stiffness[model.dof_jntid]
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        springs = rng.uniform(0.0, 3e3, 4) * (rng.random(4) < 0.7)
+        got = structure_compliance(jacobian, dof_stiffness, springs, 1e-8, 0.132)
+        want = reference_structure_compliance(jacobian, dof_stiffness, springs, 1e-8, 0.132)
+        np.testing.assert_allclose(got, want, rtol=1e-12)
+        assert np.all(got > 0.0)
+
+
+def test_structure_compliance_refuses_misfitting_or_nonphysical_inputs():
+    jacobian, stiffness = np.ones((4, 6)), np.ones(6)
+    with pytest.raises(InvalidInput, match="do not fit"):
+        structure_compliance(jacobian, np.ones(5), np.zeros(4), 1e-8, 0.132)
+    with pytest.raises(InvalidInput, match="do not fit"):
+        structure_compliance(jacobian, stiffness, np.zeros(3), 1e-8, 0.132)
+    with pytest.raises(InvalidInput, match="joint stiffness must be > 0"):
+        structure_compliance(jacobian, np.zeros(6), np.zeros(4), 1e-8, 0.132)
+    with pytest.raises(InvalidInput, match="tendon stiffness >= 0"):
+        structure_compliance(jacobian, stiffness, np.array([1.0, -1.0, 0.0, 0.0]), 1e-8, 0.132)
 
 
 def test_the_load_line_solve_meets_its_tolerance_in_a_few_newton_steps():

@@ -24,12 +24,15 @@ coupling, kept to measure against; it needs an HRNN update every physics step).
 The coupling's material side (pre-strain installation, scatter, the implicit stress update) is
 public API in :mod:`twin.sma.coupling`; this module owns what is MuJoCo's (tendon lengths, springs).
 
-Speed (docs/decisions.md, issue 4): within one :meth:`Twin.step` the loop keeps the HRNN's
-linearisation from the update that produced it (the hold check, the predictor and the springs used
-to recompute it), calls the unchecked fast paths of the network and the thermal model
+Speed (docs/decisions.md, issue 4 and 2026-12-20): within one :meth:`Twin.step` the loop keeps
+the HRNN's linearisation from the update that produced it (the hold check, the predictor and the
+springs used to recompute it), calls the unchecked fast paths of the network and the thermal model
 (``advance_unchecked``, ``linearisation_unchecked``, ``zoh_rows``/``advance_zoh``; inputs are
-validated once per step), and rewrites the springs only when they change. The results are
-bit-identical to the loop as first written (``tests/test_sim.py`` keeps that loop to compare).
+validated once per step), and rewrites the springs only when they change. The arithmetic around the
+load-line solve (lengths, strains, hold check, the load line's slope, the springs) is one compiled
+call, :mod:`twin.sim.update_kernel`, and the solve another (:mod:`twin.sma.load_line_kernel`). The
+results are those of the loop as first written to a few ulps (``tests/test_sim.py`` keeps that
+loop to compare).
 """
 
 from __future__ import annotations
@@ -45,12 +48,13 @@ from twin.errors import InvalidInput, ModelError
 from twin.model.builder import compile_scene
 from twin.model.physics import check_state, flush_subnormal_velocities, tendon_jacobian
 from twin.params import TENDON_NAMES, TwinParams
+from twin.sim.update_kernel import begin_update as _begin_update
+from twin.sim.update_kernel import write_coupling as _write_coupling
 from twin.sma.coupling import (
     STRESS_TOLERANCE_PA,
     ImplicitSeriesUpdate,
     install_prestrain,
     scattered_neurons,
-    structure_compliance,
 )
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
 from twin.thermal.twolag import TwoLagThermal
@@ -131,6 +135,11 @@ class Twin:
         self._dof_stiffness = self.model.jnt_stiffness[self.model.dof_jntid].copy()
         self._lengthspring = self.model.tendon_lengthspring
         self._rest_length = self._lengthspring[:, 1]
+        self._ctrl = self.data.ctrl
+        # the update's four-element work vectors (written in place by the compiled calls)
+        self._strain = np.empty(len(TENDON_NAMES))
+        self._predictor = np.empty(len(TENDON_NAMES))
+        self._compliance = np.empty(len(TENDON_NAMES))
         mujoco.mj_forward(self.model, self.data)
         # d l / d q: a view of MuJoCo's, or constant (fixed tendons, tendon.routing = "fixed")
         self._ten_jacobian = tendon_jacobian(self.model, self.data)
@@ -198,18 +207,6 @@ class Twin:
 
     # -- the loop ----------------------------------------------------------------------------
 
-    def _present_lengths(self) -> np.ndarray:
-        """The tendon lengths at the present joint positions, right after ``mj_step`` [m].
-
-        ``mj_step`` leaves ``ten_length`` (and its Jacobian ``ten_J``) at the positions the step
-        started from, one physics step stale: q(k+1) = q(k) + h v(k+1) for hinges, so the
-        present length is l(k) + h J(k) v(k+1), exact to second order in the step (3e-11 strain
-        at h = 5 ms while the tip swings; recomputing with ``mj_tendon`` costs half an
-        ``mj_step``, docs/decisions.md). Valid only straight after a step (a later
-        ``mj_forward`` makes ``ten_length`` current), so :meth:`step` keeps its own copy.
-        """
-        return self._ten_length + self._h * (self._ten_jacobian @ self._qvel)
-
     def tendon_length_m(self) -> np.ndarray:
         """The tendon lengths at the present joint positions [m] (after the last step)."""
         return self._length_now_m.copy()
@@ -250,57 +247,40 @@ class Twin:
             temperature = self.thermal.advance_zoh(*drive)
         else:
             temperature = self.thermal.temperature_k
-        self._length_now_m = length = self._present_lengths()
-        strain = self.prestrain + (length - self._straight_length_m) / self._length_m
         previous = self._temperature_hrnn_k
-        step_k = self._max_step_k
-        d_temp = temperature - previous
-        # max |.| over the four tendons in Python floats: the same numbers, a third of np.max's cost
-        d_temperature = max(map(abs, d_temp.tolist()))
         c, x = self._implicit.lin
-        sigma = np.maximum((strain - x) / c, 0.0)
-        if d_temperature < self._hold_k and (
-            max(map(abs, (sigma - self.stress_pa).tolist())) < self._hold_pa
-        ):
-            # Inputs unchanged: hold the network. Updating the sigmoid neurons again at the same
+        strain, predictor, compliance = self._strain, self._predictor, self._compliance
+        # lengths, strains, the hold check and the load line's slope, in one compiled call
+        n_sub = _begin_update(
+            temperature, previous, self._ten_length, self._ten_jacobian, self._qvel, self._h,
+            self.prestrain, self._straight_length_m, self._length_m, self._area_m2, c, x,
+            self.stress_pa, self._hold_k, self._hold_pa, self._max_step_k, self._spring,
+            self._coupling_stale, self._dof_stiffness, self._slack_floor_m, self._stiffness,
+            self._lengthspring, self._ctrl, self._length_now_m, strain, predictor, compliance,
+        )  # fmt: skip
+        if n_sub == 0:
+            # Inputs unchanged: the network held. Updating the sigmoid neurons again at the same
             # input moves their state on (3.12 is a relay only in the limit chi -> inf), so the
             # result would depend on the update rate; the PCB scheme updates per input change too.
-            if self._coupling_stale or not self._spring:
-                self._couple(c, x, strain)
+            self._coupling_stale = False
             return
-        n_sub = max(1, math.ceil(d_temperature / step_k))
-        predictor = sigma
-        compliance = structure_compliance(
-            self._ten_jacobian,
-            self._dof_stiffness,
-            np.where(sigma > 0.0, self._stiffness, 0.0) if self._spring else np.zeros(4),
-            self._area_m2,
-            self._length_m,
-        )
-        eps = strain
+        d_temp = temperature - previous
+        sigma, eps = predictor, strain
         for k in range(1, n_sub + 1):
             t = previous + d_temp * (k / n_sub)
             sigma, predictor, eps = self._implicit.update(eps, t[:, None], predictor, compliance)
         self._temperature_hrnn_k = temperature
         self.stress_pa = sigma
-        c, x = self._implicit.lin
-        self._couple(c, x, strain)
+        self._couple(*self._implicit.lin, strain)
 
     def _couple(self, c: np.ndarray, x: np.ndarray, strain: np.ndarray) -> None:
         """Write the coupling of linearisation (c, x) at ``strain`` into MuJoCo (see the module)."""
-        if self._spring:
-            # k = A / (C L) and l_rest = l_straight - L (eps_p - X), written straight into MuJoCo
-            tmp = c * self._length_m
-            np.divide(self._area_m2, tmp, out=self._stiffness)
-            np.subtract(self.prestrain, x, out=tmp)
-            tmp *= self._length_m
-            np.subtract(self._straight_length_m, tmp, out=self._rest_length)
-            if self._coupling_stale:  # nothing else writes it within a run of updates
-                self._lengthspring[:, 0] = self._slack_floor_m
-            self._coupling_stale = False
-        else:
-            sigma = np.maximum((strain - x) / c, 0.0)
-            self.data.ctrl[:] = sigma * self._area_m2
+        _write_coupling(
+            self._spring, c, x, strain, self.prestrain, self._straight_length_m, self._length_m,
+            self._area_m2, self._slack_floor_m, self._coupling_stale, self._stiffness,
+            self._lengthspring, self._ctrl,
+        )  # fmt: skip
+        self._coupling_stale = False
 
     @staticmethod
     def _check_inputs(values: np.ndarray, what: str, high: float, unit: str = "") -> np.ndarray:
@@ -354,7 +334,7 @@ class Twin:
         self._steps_done += self._substeps
         data.time = self._steps_done * h
         # the tip, the sites and the views at the present positions (mj_step leaves them one
-        # physics step stale); the tendon lengths are _update_hrnn's (see _present_lengths)
+        # physics step stale); the tendon lengths are _update_hrnn's (see update_kernel.begin_update)
         mujoco.mj_kinematics(model, data)
 
     # -- state -------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ import numpy as np
 from twin.errors import InvalidInput
 from twin.params import TENDON_NAMES, TwinParams
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.sma.load_line_kernel import load_line_compliance as _load_line_compliance
 from twin.sma.load_line_kernel import solve_load_line as _solve_load_line
 
 __all__ = [
@@ -55,48 +56,31 @@ def structure_compliance(
 
     A tension change dF on tendon i bends the chain (joint stiffness D) against the springs of
     the other tendons (stiffness k_j, zero when slack): d eps_i = -s_i d sigma_i with
-    s_i = (A / L) J_i (D + sum_{j != i} k_j J_j^T J_j)^-1 J_i^T. Computed with Woodbury from
-    P = J D^-1 J^T (4 x 4): M = J (D + J^T K J)^-1 J^T = P - P K^1/2 (I + K^1/2 P K^1/2)^-1
-    K^1/2 P, then tendon i's own spring taken out by Sherman-Morrison, m_ii / (1 - k_i m_ii).
-    (The thesis' pair equilibrium 2.40-2.42 is the one-plane, straight-chain case.)
+    s_i = (A / L) J_i (D + sum_{j != i} k_j J_j^T J_j)^-1 J_i^T, computed by Woodbury from the
+    small P = J D^-1 J^T (:func:`twin.sma.load_line_kernel.load_line_compliance`, compiled; the
+    Twin calls it once per HRNN update). (The thesis' pair equilibrium 2.40-2.42 is the
+    one-plane, straight-chain case.)
 
     Args:
         tendon_jacobian: d l / d q, shape (4, nv) [m/rad].
-        dof_stiffness: Joint stiffness per degree of freedom (nv,) [N m/rad].
+        dof_stiffness: Joint stiffness per degree of freedom (nv,) [N m/rad], > 0.
         tendon_stiffness_n_m: The tendons' spring stiffness (4,), zero for a slack wire [N/m].
         area_m2: Wire cross-section [m^2].
         length_m: Wire (tube) length [m].
     """
-    j = tendon_jacobian
-    p = (j / dof_stiffness) @ j.T
-    k = np.asarray(tendon_stiffness_n_m, dtype=float)
-    kh = np.sqrt(k)
-    pk = p * kh
-    inner = kh[:, None] * pk
-    inner += _identity(len(k))
-    m = (p - pk @ _solve(inner, pk.T)).diagonal()
-    return m / (1.0 - k * m) * (area_m2 / length_m)
-
-
-def _identity(n: int) -> np.ndarray:
-    eye = _IDENTITIES.get(n)
-    if eye is None:
-        eye = _IDENTITIES[n] = np.eye(n)
-        eye.setflags(write=False)
-    return eye
-
-
-_IDENTITIES: dict[int, np.ndarray] = {}
-
-try:  # np.linalg.solve's LAPACK gufunc without its Python wrapper (two thirds of its cost);
-    # I + K^1/2 P K^1/2 is symmetric positive definite, never singular
-    from numpy.linalg import _umath_linalg
-
-    def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return _umath_linalg.solve(a, b, signature="dd->d")  # type: ignore[no-any-return]
-
-except ImportError:  # pragma: no cover - other numpy layouts
-    _solve = np.linalg.solve
+    j = np.ascontiguousarray(tendon_jacobian, dtype=float)
+    d = np.ascontiguousarray(dof_stiffness, dtype=float)
+    k = np.ascontiguousarray(tendon_stiffness_n_m, dtype=float)
+    if j.ndim != 2 or d.shape != (j.shape[1],) or k.shape != (j.shape[0],):
+        raise InvalidInput(
+            f"structure_compliance: jacobian {j.shape}, dof stiffness {d.shape} and tendon "
+            f"stiffness {k.shape} do not fit (expected (n, nv), (nv,), (n,))"
+        )
+    if not (np.all(d > 0.0) and np.all(k >= 0.0)):
+        raise InvalidInput(
+            "structure_compliance: joint stiffness must be > 0, tendon stiffness >= 0"
+        )
+    return _load_line_compliance(j, d, k, area_m2 / length_m, np.empty(j.shape[0]))
 
 
 def scattered_neurons(

@@ -25,7 +25,7 @@ import numpy as np
 
 from twin.sma.hrnn_kernel import SATURATED
 
-__all__ = ["solve_load_line"]
+__all__ = ["load_line_compliance", "solve_load_line"]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -202,3 +202,54 @@ def solve_load_line(  # noqa: PLR0913, PLR0915 (one solve, its arrays and its br
                 step = s_b - r_b
             sigma_out[b] = step
     return evaluations, tendon_evaluations, worst
+
+
+@numba.njit(cache=True, nogil=True)
+def load_line_compliance(
+    jacobian: np.ndarray,
+    dof_stiffness: np.ndarray,
+    tendon_stiffness: np.ndarray,
+    area_over_length_m: float,
+    out: np.ndarray,
+) -> np.ndarray:
+    """The load line's slope s per tendon [1/Pa] into ``out`` (returned): the quasi-static strain
+    a tendon gives per unit of its own stress through the chain and the other tendons' springs.
+
+    s_i = (A / L) J_i (D + sum_{j != i} k_j J_j^T J_j)^-1 J_i^T, by Woodbury from P = J D^-1 J^T
+    (n x n): M = P - P K^1/2 (I + K^1/2 P K^1/2)^-1 K^1/2 P, the inner matrix factored by Cholesky
+    (symmetric positive definite: I plus a Gram matrix), then tendon i's own spring taken out by
+    Sherman-Morrison, m_ii / (1 - k_i m_ii). ``jacobian`` d l / d q (n, nv) [m/rad],
+    ``dof_stiffness`` (nv,) [N m/rad], ``tendon_stiffness`` (n,) [N/m], zero for a slack wire.
+    """
+    n, nv = jacobian.shape
+    p = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            acc = 0.0
+            for d in range(nv):
+                acc += jacobian[i, d] * jacobian[j, d] / dof_stiffness[d]
+            p[i, j] = acc
+            p[j, i] = acc
+    kh = np.empty(n)
+    for i in range(n):
+        kh[i] = math.sqrt(tendon_stiffness[i])
+    chol = np.zeros((n, n))  # I + K^1/2 P K^1/2 = chol chol^T
+    for i in range(n):
+        for j in range(i + 1):
+            acc = kh[i] * p[i, j] * kh[j] + (1.0 if i == j else 0.0)
+            for m in range(j):
+                acc -= chol[i, m] * chol[j, m]
+            chol[i, j] = math.sqrt(acc) if i == j else acc / chol[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        # m_ii = p_ii - v^T (I + K^1/2 P K^1/2)^-1 v with v = K^1/2 P e_i: one forward solve
+        quad = 0.0
+        for a in range(n):
+            acc = kh[a] * p[a, i]
+            for m in range(a):
+                acc -= chol[a, m] * y[m]
+            y[a] = acc / chol[a, a]
+            quad += y[a] * y[a]
+        m_ii = p[i, i] - quad
+        out[i] = m_ii / (1.0 - tendon_stiffness[i] * m_ii) * area_over_length_m
+    return out
