@@ -19,7 +19,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.errors import InvalidInput
-from twin.kinematics import plane_angles
 from twin.measurement import Reference, TipMeasurement
 
 __all__ = [
@@ -34,10 +33,15 @@ __all__ = [
 ]
 
 
+def _planes(theta_rad: float, phi_rad: float) -> tuple[float, float]:
+    """:func:`twin.kinematics.plane_angles` (2.33/2.34, 4.1/4.2) of one bend, on Python floats
+    (numpy's ufuncs on scalars cost a few microseconds each, every control period)."""
+    return theta_rad * math.sin(phi_rad), theta_rad * math.cos(phi_rad)
+
+
 def reference_planes(reference: Reference) -> tuple[float, float]:
     """(theta_xz, theta_yz) of a reference [rad], (4.1/4.2) on the reference angles."""
-    xz, yz = plane_angles(reference.theta_rad, reference.phi_rad)
-    return float(xz), float(yz)
+    return _planes(float(reference.theta_rad), float(reference.phi_rad))
 
 
 def measurement_planes(measurement: TipMeasurement) -> tuple[float, float]:
@@ -51,8 +55,7 @@ def measurement_planes(measurement: TipMeasurement) -> tuple[float, float]:
             f"measurement at t = {measurement.t_s} s is invalid ({measurement.reason!r}); "
             "its angles cannot be projected"
         )
-    xz, yz = plane_angles(measurement.theta_rad, measurement.phi_rad)
-    return float(xz), float(yz)
+    return _planes(float(measurement.theta_rad), float(measurement.phi_rad))
 
 
 def plane_errors(reference: Reference, measurement: TipMeasurement) -> tuple[float, float]:
@@ -63,6 +66,18 @@ def plane_errors(reference: Reference, measurement: TipMeasurement) -> tuple[flo
     r_xz, r_yz = reference_planes(reference)
     y_xz, y_yz = measurement_planes(measurement)
     return r_xz - y_xz, r_yz - y_yz
+
+
+def _split(u: float) -> tuple[float, float]:
+    """:func:`split_pair` of one finite command, on Python floats (the controllers' hot path)."""
+    return (u if u >= 0.0 else 0.0), (-u if u < 0.0 else 0.0)
+
+
+def _finite_command(u: float) -> float:
+    v = float(u)
+    if not math.isfinite(v):
+        raise InvalidInput(f"plane command must be finite, got {v!r}")
+    return v
 
 
 def split_pair(u: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -81,7 +96,9 @@ def split_pair(u: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 
 def planes_to_duty(u_xz: float, u_yz: float, saturate: bool = True) -> NDArray[np.float64]:
-    """Two plane commands to the four duties (xz+, xz-, yz+, yz-) by :func:`split_pair`.
+    """Two plane commands to the four duties (xz+, xz-, yz+, yz-) by the split of
+    :func:`split_pair` (2.8.1), on Python floats: one array built, no numpy call per command
+    (the numpy form cost 20-70 us per control period; docs/decisions.md 2026-12-20).
 
     Args:
         u_xz: signed xz-plane command (positive heats ``xz+``), nominally in [-1, 1].
@@ -90,11 +107,15 @@ def planes_to_duty(u_xz: float, u_yz: float, saturate: bool = True) -> NDArray[n
 
     Returns:
         Duties, shape (4,).
+
+    Raises:
+        InvalidInput: a command is NaN or infinite.
     """
-    xp, xm = split_pair(u_xz)
-    yp, ym = split_pair(u_yz)
-    duty = np.array([xp, xm, yp, ym], dtype=float)
-    return np.clip(duty, 0.0, 1.0) if saturate else duty
+    xp, xm = _split(_finite_command(u_xz))
+    yp, ym = _split(_finite_command(u_yz))
+    if saturate:
+        return np.array([min(xp, 1.0), min(xm, 1.0), min(yp, 1.0), min(ym, 1.0)])
+    return np.array([xp, xm, yp, ym])
 
 
 def duty_to_planes(duty: ArrayLike) -> tuple[float, float]:

@@ -31,9 +31,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controllers.controller import ControllerFlag
-from controllers.decoupling import duty_to_planes, planes_to_duty, reference_planes
+from controllers.decoupling import (
+    duty_to_planes,
+    measurement_planes,
+    planes_to_duty,
+    reference_planes,
+)
 from twin.errors import InvalidParameter
-from twin.kinematics import plane_angles
 from twin.measurement import Reference, TipMeasurement
 
 __all__ = [
@@ -280,11 +284,7 @@ class PidController:
     ) -> NDArray[np.float64]:
         """Duties (xz+, xz-, yz+, yz-) from (4.3)/(4.4) errors, (4.8) per plane and the split."""
         refs = reference_planes(reference)
-        if measurement.valid:
-            xz, yz = plane_angles(measurement.theta_rad, measurement.phi_rad)
-            ys = (float(xz), float(yz))
-        else:
-            ys = (0.0, 0.0)
+        ys = measurement_planes(measurement) if measurement.valid else (0.0, 0.0)
         u = [
             plane.update(r, y, measurement.t_s, measurement.valid)
             for plane, r, y in zip(self.planes, refs, ys, strict=True)

@@ -97,6 +97,12 @@ def test_planes_to_duty_is_saturated_split_in_tendon_order(u_xz, u_yz):
     assert np.all((d >= 0.0) & (d <= 1.0))
     assert d[0] * d[1] == 0.0 and d[2] * d[3] == 0.0
     assert duty_to_planes(d) == pytest.approx((np.clip(u_xz, -1, 1), np.clip(u_yz, -1, 1)))
+    # the float form is split_pair's rule, clipped
+    np.testing.assert_array_equal(
+        d, np.clip(np.concatenate([split_pair(u_xz), split_pair(u_yz)]), 0, 1)
+    )
+    raw = planes_to_duty(u_xz, u_yz, saturate=False)
+    np.testing.assert_array_equal(raw, np.concatenate([split_pair(u_xz), split_pair(u_yz)]))
 
 
 def test_planes_to_duty_order_is_xzp_xzm_yzp_yzm():
@@ -108,6 +114,8 @@ def test_planes_to_duty_order_is_xzp_xzm_yzp_yzm():
 def test_nan_plane_command_is_refused():
     with pytest.raises(InvalidInput, match="finite"):
         planes_to_duty(float("nan"), 0.0)
+    with pytest.raises(InvalidInput, match="finite"):
+        planes_to_duty(0.0, float("-inf"))
 
 
 @given(a=angles)
@@ -123,3 +131,18 @@ def test_angle_difference_takes_the_short_way_round():
         math.radians(-2)
     )
     assert float(wrap_to_pi(-math.pi)) == pytest.approx(math.pi)
+
+
+@given(theta=st.floats(0.0, 3.0), phi=st.floats(-7.0, 7.0))
+def test_the_float_plane_projection_is_the_kinematics_one(theta, phi):
+    """The controllers' scalar projection against the foundation's vectorised one (2.33/2.34)."""
+    from twin.kinematics import plane_angles
+
+    xz, yz = plane_angles(theta, phi)
+    want = (
+        pytest.approx(float(xz), rel=1e-15, abs=1e-300),
+        pytest.approx(float(yz), rel=1e-15, abs=1e-300),
+    )
+    assert reference_planes(Reference(theta, phi)) == want
+    m = TipMeasurement(t_s=0.0, valid=True, tip_m=(0.0, 0.0, 0.1), theta_rad=theta, phi_rad=phi)
+    assert measurement_planes(m) == want

@@ -328,6 +328,32 @@ def test_fixed_neurons_never_transform():
     assert (float(m), float(a), float(t)) == pytest.approx((0.36, 0.64, 0.0))
 
 
+@FAST
+@given(seed=st.integers(0, 10_000), batch=st.sampled_from([(), (2,), (4,)]), fixed=st.booleans())
+def test_mean_fractions_are_the_weighted_phase_means(seed, batch, fixed):
+    """The compiled means against (3.14)-(3.16) weighted by w^2 in numpy, fixed neurons included."""
+    nz = random_neurons(seed, n=17, batch=batch)
+    if fixed:
+        nz = nz.replace(fixed_detwinned_weight=0.3, fixed_austenite_weight=0.2)
+    h = ThreePhaseHRNN(nz)
+    h.reset(300.0, 1e8, state="detwinned")
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        h.update(rng.uniform(0, 3e8, batch or None), rng.uniform(290, 380, batch or None))
+    x_m, x_a, x_t = h.fractions()
+    w2 = nz.weight**2
+    wd2, wa2 = nz.fixed_detwinned_weight**2, nz.fixed_austenite_weight**2
+    total = w2.sum(-1) + wd2 + wa2
+    want = (
+        ((w2 * x_m).sum(-1) + wd2) / total,
+        ((w2 * x_a).sum(-1) + wa2) / total,
+        (w2 * x_t).sum(-1) / total,
+    )
+    for got, expected in zip(h.mean_fractions(), want, strict=True):
+        assert np.shape(got) == batch
+        np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-15)
+
+
 def test_copied_state_evolves_identically_and_independently():
     h = ThreePhaseHRNN(random_neurons(5, batch=(4,)))
     h.reset(300.0)

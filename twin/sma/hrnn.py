@@ -40,6 +40,7 @@ from scipy.special import expit
 
 from twin.errors import DataFileError, InvalidInput, InvalidParameter
 from twin.sma.hrnn_kernel import activate as _activate_kernel
+from twin.sma.hrnn_kernel import fraction_means as _fraction_means
 from twin.sma.hrnn_kernel import transform as _transform_kernel
 
 __all__ = [
@@ -439,10 +440,27 @@ class ThreePhaseHRNN:
         self._kernel_arrays = tuple(
             a.reshape(-1, n) for a in (*arrays, self._s0, self._half_chi_width, z[0], z[1], z[2])
         )
+        rows = self._kernel_arrays[0].shape[0]
+        self._fraction_arrays = (
+            np.ascontiguousarray(np.broadcast_to(self._w2, state.shape[1:])).reshape(-1, n),
+            state[1].reshape(-1, n),
+            state[0].reshape(-1, n),
+            np.ascontiguousarray(np.broadcast_to(self._wd2, self._batch), dtype=float).reshape(
+                rows
+            ),
+            np.ascontiguousarray(np.broadcast_to(self._wa2, self._batch), dtype=float).reshape(
+                rows
+            ),
+        )
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
-        for name in ("_views", "_kernel_arrays", "_d_f_m"):  # views would come back as copies
+        for name in (
+            "_views",
+            "_kernel_arrays",
+            "_fraction_arrays",
+            "_d_f_m",
+        ):  # views would come back as copies
             del d[name]
         return d
 
@@ -740,19 +758,10 @@ class ThreePhaseHRNN:
         One weighted sum each for x_M+ = f_M+ and x_A = (1 - f_M+) f_A (3.14, 3.15); x_M+/- =
         1 - x_M+ - x_A (3.16) follows from sum w^2 (it is logged every control period).
         """
-        w2, f_m = self._w2, self.f_m
-        x_a = f_m * self.f_a
-        _subtract(self.f_a, x_a, x_a)
-        sum_m = _einsum("...i,...i->...", w2, f_m)
-        sum_a = _einsum("...i,...i->...", w2, x_a)
-        sum_w = np.sum(w2, axis=-1)
-        total = sum_w + self._wd2 + self._wa2
-        total = np.where(total > 0, total, 1.0)
-        return (
-            (sum_m + self._wd2) / total,
-            (sum_a + self._wa2) / total,
-            (sum_w - sum_m - sum_a) / total,
-        )
+        w2, f_m, f_a, wd2, wa2 = self._fraction_arrays
+        means = _fraction_means(w2, f_m, f_a, wd2, wa2, np.empty((3, w2.shape[0])))
+        batch = self._batch
+        return means[0].reshape(batch), means[1].reshape(batch), means[2].reshape(batch)
 
     def neuron_compliance(self) -> np.ndarray:
         """1 / Eeff_i = x_M+/E_M + x_A/E_A + x_M+/-/E_M [1/Pa] per neuron (3.19), (3.25)."""

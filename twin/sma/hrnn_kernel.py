@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["activate", "transform", "SATURATED"]
+__all__ = ["activate", "fraction_means", "transform", "SATURATED"]
 
 SATURATED = 22.0
 """|z/2| from which tanh(z/2) is +-1 in float64 (numpy's reaches it at 18.99 on this stack)."""
@@ -160,3 +160,38 @@ def transform(  # noqa: PLR0913
                 d_f_m[b, k] = d_f
                 d_f_m_f_a[b, k] = d_f * a
                 x_a[b, k] = a - new * a
+
+
+@numba.njit(cache=True, nogil=True)
+def fraction_means(
+    w2: np.ndarray,
+    f_m: np.ndarray,
+    f_a: np.ndarray,
+    wd2: np.ndarray,
+    wa2: np.ndarray,
+    out: np.ndarray,
+) -> np.ndarray:
+    """The w^2-weighted means of (x_M+, x_A, x_M+/-) per network row into ``out`` (3, rows).
+
+    x_M+ = f_M+, x_A = f_A - f_M+ f_A (3.14, 3.15), the fixed neurons' weights ``wd2`` (always
+    M+) and ``wa2`` (always austenite) added; x_M+/- = sum w^2 - the other two sums (3.16). A
+    network of zero weight gives the plain sums (total taken as 1). Sums run neuron by neuron.
+    """
+    for b in range(w2.shape[0]):
+        s_w = 0.0
+        s_m = 0.0
+        s_a = 0.0
+        for k in range(w2.shape[1]):
+            w = w2[b, k]
+            fm = f_m[b, k]
+            fa = f_a[b, k]
+            s_w += w
+            s_m += w * fm
+            s_a += w * (fa - fm * fa)
+        total = s_w + wd2[b] + wa2[b]
+        if not total > 0.0:
+            total = 1.0
+        out[0, b] = (s_m + wd2[b]) / total
+        out[1, b] = (s_a + wa2[b]) / total
+        out[2, b] = (s_w - s_m - s_a) / total
+    return out
