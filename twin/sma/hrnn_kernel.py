@@ -17,6 +17,9 @@ Per neuron, at stress s and temperature T (thesis 3.12, 3.13, 3.17, 3.18):
 * ``thesis`` rule: f_M+(k) = S_f + f_M+(k-1) (S_r - S_f), clipped to [0, 1];
   ``rate_independent``: f_M+(k) = min(max(f_M+(k-1), S_f), S_r);
 * with ``keep_slope``: d f_M+(k) / d s, from S' = chi_m (1 - tanh^2) / 4.
+
+:func:`fraction_means` (the logged phase means, every control period) sums neuron by neuron, so
+it is not bit for bit numpy's ``einsum`` (SIMD lanes) but within a few ulps of it.
 """
 
 from __future__ import annotations
