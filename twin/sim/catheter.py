@@ -28,11 +28,11 @@ Speed (docs/decisions.md, issue 4 and 2026-12-20): within one :meth:`Twin.step` 
 the HRNN's linearisation from the update that produced it (the hold check, the predictor and the
 springs used to recompute it), calls the unchecked fast paths of the network and the thermal model
 (``advance_unchecked``, ``linearisation_unchecked``, ``zoh_rows``/``advance_zoh``; inputs are
-validated once per step), and rewrites the springs only when they change. The arithmetic around the
-load-line solve (lengths, strains, hold check, the load line's slope, the springs) is one compiled
-call, :mod:`twin.sim.update_kernel`, and the solve another (:mod:`twin.sma.load_line_kernel`). The
-results are those of the loop as first written to a few ulps (``tests/test_sim.py`` keeps that
-loop to compare).
+validated once per step), and rewrites the springs only when they change. The arithmetic around
+the load-line solve (lengths, strains, hold check, the springs) is compiled in
+:mod:`twin.sim.update_kernel`, the load line's slope and the solve in
+:mod:`twin.sma.load_line_kernel`. The results are those of the loop as first written to a few ulps
+(``tests/test_sim.py`` keeps that loop to compare).
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ from twin.sma.coupling import (
     scattered_neurons,
 )
 from twin.sma.hrnn import ThreePhaseHRNN, ThreePhaseNeurons
+from twin.sma.load_line_kernel import load_line_compliance as _load_line_compliance
 from twin.thermal.twolag import TwoLagThermal
 
 __all__ = ["Twin", "TwinState", "MAX_CURRENT_A"]
@@ -139,6 +140,7 @@ class Twin:
         # the update's four-element work vectors (written in place by the compiled calls)
         self._strain = np.empty(len(TENDON_NAMES))
         self._predictor = np.empty(len(TENDON_NAMES))
+        self._taut_stiffness = np.empty(len(TENDON_NAMES))
         self._compliance = np.empty(len(TENDON_NAMES))
         mujoco.mj_forward(self.model, self.data)
         # d l / d q: a view of MuJoCo's, or constant (fixed tendons, tendon.routing = "fixed")
@@ -249,14 +251,14 @@ class Twin:
             temperature = self.thermal.temperature_k
         previous = self._temperature_hrnn_k
         c, x = self._implicit.lin
-        strain, predictor, compliance = self._strain, self._predictor, self._compliance
-        # lengths, strains, the hold check and the load line's slope, in one compiled call
+        strain, predictor, taut = self._strain, self._predictor, self._taut_stiffness
+        # lengths, strains and the hold check in one compiled call
         n_sub = _begin_update(
             temperature, previous, self._ten_length, self._ten_jacobian, self._qvel, self._h,
             self.prestrain, self._straight_length_m, self._length_m, self._area_m2, c, x,
             self.stress_pa, self._hold_k, self._hold_pa, self._max_step_k, self._spring,
-            self._coupling_stale, self._dof_stiffness, self._slack_floor_m, self._stiffness,
-            self._lengthspring, self._ctrl, self._length_now_m, strain, predictor, compliance,
+            self._coupling_stale, self._slack_floor_m, self._stiffness, self._lengthspring,
+            self._ctrl, self._length_now_m, strain, predictor, taut,
         )  # fmt: skip
         if n_sub == 0:
             # Inputs unchanged: the network held. Updating the sigmoid neurons again at the same
@@ -264,6 +266,10 @@ class Twin:
             # result would depend on the update rate; the PCB scheme updates per input change too.
             self._coupling_stale = False
             return
+        compliance = _load_line_compliance(
+            self._ten_jacobian, self._dof_stiffness, taut, self._area_m2 / self._length_m,
+            self._compliance,
+        )  # fmt: skip
         d_temp = temperature - previous
         sigma, eps = predictor, strain
         for k in range(1, n_sub + 1):

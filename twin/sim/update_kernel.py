@@ -8,8 +8,9 @@ cost (docs/decisions.md 2026-12-20, "The update's glue compiled"). Two calls:
 
 * :func:`begin_update`: the present tendon lengths and strains (thesis 2.9), the stress of the
   kept linearisation at them (3.19, 3.23), the hold check, and, when the network moves, the number
-  of temperature sub-steps and the load line's slope (:func:`twin.sma.load_line_kernel.
-  load_line_compliance`); when it holds, the coupling is written here;
+  of temperature sub-steps and the taut tendons' springs for the load line's slope (the Twin then
+  calls :func:`twin.sma.load_line_kernel.load_line_compliance`); when it holds, the coupling is
+  written here;
 * :func:`write_coupling`: the linearisation (C, X) into MuJoCo, as the tendon's own spring
   (stiffness k = A / (C L), deadband [l_straight - L, l_straight - L (eps_p - X)]) or as the motor
   tension max(0, (eps - X) / C) A.
@@ -25,8 +26,6 @@ import math
 
 import numba
 import numpy as np
-
-from twin.sma.load_line_kernel import load_line_compliance
 
 __all__ = ["begin_update", "write_coupling"]
 
@@ -84,7 +83,6 @@ def begin_update(  # noqa: PLR0913 (MuJoCo's arrays, the loop's state and its ou
     max_step_k: float,
     spring: bool,
     coupling_stale: bool,
-    dof_stiffness: np.ndarray,
     slack_floor_m: np.ndarray,
     stiffness: np.ndarray,
     lengthspring: np.ndarray,
@@ -92,7 +90,7 @@ def begin_update(  # noqa: PLR0913 (MuJoCo's arrays, the loop's state and its ou
     length_out: np.ndarray,
     strain_out: np.ndarray,
     predictor_out: np.ndarray,
-    compliance_out: np.ndarray,
+    taut_stiffness_out: np.ndarray,
 ) -> int:
     """The start of one HRNN update; returns its number of temperature sub-steps, 0 to hold.
 
@@ -106,7 +104,10 @@ def begin_update(  # noqa: PLR0913 (MuJoCo's arrays, the loop's state and its ou
     ``hold_k`` since its last update and sigma less than ``hold_pa`` from ``stress_pa``; then the
     coupling is rewritten (:func:`write_coupling`) if ``coupling_stale`` or motor-coupled.
     Otherwise the update takes ceil(|dT|max / ``max_step_k``) sub-steps (at least one) and
-    ``compliance_out`` gets the load line's slope with the springs of the taut tendons.
+    ``taut_stiffness_out`` gets the springs of the taut tendons (zero where slack or
+    motor-coupled), for the load line's slope (:func:`twin.sma.load_line_kernel.
+    load_line_compliance`, called by the Twin: a compiled function that called it would keep a
+    stale copy in numba's cache when that file changes).
     """
     n = ten_length.shape[0]
     d_temperature = 0.0
@@ -134,10 +135,8 @@ def begin_update(  # noqa: PLR0913 (MuJoCo's arrays, the loop's state and its ou
                 slack_floor_m, coupling_stale, stiffness, lengthspring, ctrl,
             )  # fmt: skip
         return 0
-    taut = np.empty(n)
     for i in range(n):
-        taut[i] = stiffness[i] if spring and predictor_out[i] > 0.0 else 0.0
-    load_line_compliance(jacobian, dof_stiffness, taut, area_m2 / length_m, compliance_out)
+        taut_stiffness_out[i] = stiffness[i] if spring and predictor_out[i] > 0.0 else 0.0
     if not math.isfinite(d_temperature):
         return 1
     return max(1, math.ceil(d_temperature / max_step_k))
