@@ -32,7 +32,9 @@ import numpy as np
 __all__ = ["activate", "fraction_means", "transform", "SATURATED"]
 
 SATURATED = 22.0
-"""|z/2| from which tanh(z/2) is +-1 in float64 (numpy's reaches it at 18.99 on this stack)."""
+"""|z/2| from which tanh(z/2) is +-1 in float64 (numpy's reaches it at 18.99 on this stack).
+:mod:`twin.sma.load_line_kernel` compiles it in: numba's cache of that file does not see a change
+made here (clear ``__pycache__`` after changing it)."""
 
 
 @numba.njit(cache=True, nogil=True)
