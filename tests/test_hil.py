@@ -135,6 +135,31 @@ def _after(seconds: float, action) -> threading.Timer:
     return timer
 
 
+class _ActingAt:
+    """The tuned PI, running ``action`` (on a thread of its own) at its ``period``-th update: a
+    fault injected at a known point of the run however long the run took to start (a timer
+    from the test's start fired before the first period on a loaded machine)."""
+
+    def __init__(self, period: int, action) -> None:  # type: ignore[no-untyped-def]
+        from controllers.registry import make_controller
+
+        self.inner = make_controller("pi")
+        self.name = self.inner.name
+        self.period, self.action, self.updates = period, action, 0
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def update(self, t_s, measurement, reference):  # type: ignore[no-untyped-def]
+        self.updates += 1
+        if self.updates == self.period:
+            threading.Thread(target=self.action, daemon=True).start()
+        return self.inner.update(t_s, measurement, reference)
+
+    def __getattr__(self, name: str) -> Any:  # flags and the rest: the PI's
+        return getattr(self.inner, name)
+
+
 def _run_to_fault(
     out: Path,
     rig: Rig,
@@ -184,16 +209,16 @@ def _check_fault_log(
 
 def test_the_rig_killed_mid_run_latches_a_link_fault(tmp_path, rig_factory):
     rig = rig_factory("--deliver", "tip")
-    _after(2.0, lambda: rig.proc.send_signal(signal.SIGKILL))
-    fault = _run_to_fault(tmp_path / "run", rig)
+    kill = _ActingAt(100, lambda: rig.proc.send_signal(signal.SIGKILL))  # at t = 2 s
+    fault = _run_to_fault(tmp_path / "run", rig, controller=kill)
     log = _check_fault_log(tmp_path / "run", fault, "link fault", detect_periods=7)
     assert 1.5 < log["t_s"][-1] < 3.0
 
 
 def test_a_stalled_link_latches_and_the_rig_watchdog_zeroes_its_duties(tmp_path, rig_factory):
     rig = rig_factory("--deliver", "tip")
-    _after(2.0, lambda: rig.proc.send_signal(signal.SIGSTOP))
-    fault = _run_to_fault(tmp_path / "run", rig)
+    stall = _ActingAt(100, lambda: rig.proc.send_signal(signal.SIGSTOP))
+    fault = _run_to_fault(tmp_path / "run", rig, controller=stall)
     _check_fault_log(tmp_path / "run", fault, "did not answer", detect_periods=7)
     rig.proc.send_signal(signal.SIGCONT)
     # the rig resumes; whatever it handles first (a step, a request queued during the stall, or
@@ -271,8 +296,8 @@ def test_a_rig_slower_than_real_time_still_answers_every_request():
 @pytest.mark.render
 def test_frames_that_stop_arriving_latch_a_camera_fault(tmp_path, rig_factory):
     rig = rig_factory()  # rendered cameras at 5 Hz
-    _after(3.0, lambda: rig.ask("inject", kind="frames_off"))
-    fault = _run_to_fault(tmp_path / "run", rig, sensor="camera")
+    frames_off = _ActingAt(150, lambda: rig.ask("inject", kind="frames_off"))
+    fault = _run_to_fault(tmp_path / "run", rig, controller=frames_off, sensor="camera")
     log = _check_fault_log(tmp_path / "run", fault, "camera frames stopped")
     last_frame_t = log["t_s"][log["frame_index"] >= 0][-1]
     since_s = log["t_s"][-1] - last_frame_t
@@ -286,8 +311,8 @@ def test_frames_that_stop_arriving_latch_a_camera_fault(tmp_path, rig_factory):
 )
 def test_a_bad_temperature_reading_latches_a_fault(tmp_path, rig_factory, kind, words):
     rig = rig_factory("--deliver", "tip", "--thermocouples")
-    _after(2.0, lambda: rig.ask("inject", kind=kind))
-    fault = _run_to_fault(tmp_path / "run", rig)
+    bad_reading = _ActingAt(100, lambda: rig.ask("inject", kind=kind))
+    fault = _run_to_fault(tmp_path / "run", rig, controller=bad_reading)
     _check_fault_log(tmp_path / "run", fault, words)
 
 
