@@ -2,7 +2,11 @@
 
 Implements (4.8), u(k) = Kp e(k) + Ki Ts sum_{j<=k} e(j) + Kd (e(k) - e(k-1)) / Ts with Ts = 0.02 s,
 one controller per decoupled plane (4.1-4.4, ``controllers.decoupling``), with three changes a lab
-controller needs and that reduce to (4.8) for a constant reference and an unfiltered measurement:
+controller needs. With a constant reference, a new sample every period, no filter
+(``derivative_filter_s=0``) and ``anti_windup="none"`` they reduce to (4.8): the registry's
+``pid-thesis``. The anti-windup does not reduce to it while the command saturates: there (4.8)'s
+integrator winds up, which is what made the thesis' PID overshoot (Fig 4.10; on the twin's planar
+step 11.6 deg, against 0.1 deg with conditional integration: docs/decisions.md 2026-12-20):
 
 * the derivative acts on the (first-order filtered) measurement, not on the error, so a reference
   step gives no derivative kick: D(k) = -Kd (y_f(k) - y_f(k-1)) / dt;

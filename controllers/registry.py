@@ -2,7 +2,10 @@
 
 Built in:
     ``off``: zero duty (open-loop relaxation).
-    ``pid-thesis``: the thesis' simulated PID, (4.8) with Kp 0.1143, Ki 0.02, Kd 0.05 per degree.
+    ``pid-thesis``: the thesis' simulated PID, (4.8) as written with Kp 0.1143, Ki 0.02, Kd 0.05
+        per degree: a plain integrator (no anti-windup) and an unfiltered derivative, so it winds
+        up while the duty saturates and overshoots as the thesis' did (Fig 4.10;
+        docs/decisions.md 2026-12-20). ``anti_windup="conditional"`` gives it the lab's guard.
     ``pi``, ``pid``: twin-tuned gains (``controllers.pid.TWIN_TUNED_GAINS``, found with
         ``controllers.pid.tune``).
 
@@ -92,12 +95,15 @@ def make_controller(name: str, **options: object) -> Controller:
     return ctrl
 
 
-def _pid_factory(name: str, default_gains: Callable[[], PidGains]) -> ControllerFactory:
-    """Factory reading its default gains at build time (so an update of the presets applies)."""
+def _pid_factory(
+    name: str, default_gains: Callable[[], PidGains], **defaults: object
+) -> ControllerFactory:
+    """Factory reading its default gains at build time (so an update of the presets applies);
+    ``defaults`` are :class:`PlanePid` options the caller's own options override."""
 
     def factory(**options: object) -> Controller:
         gains = options.pop("gains", None) or default_gains()
-        return PidController(gains, name=name, **options)  # type: ignore[arg-type]
+        return PidController(gains, name=name, **{**defaults, **options})  # type: ignore[arg-type]
 
     return factory
 
@@ -126,8 +132,10 @@ def _hrnn_factory(name: str, residual: bool) -> ControllerFactory:
 register("off", lambda: ZeroController(), "zero duty on every tendon")
 register(
     "pid-thesis",
-    _pid_factory("pid-thesis", lambda: THESIS_GAINS),
-    "thesis (4.8) PID: Kp 0.1143, Ki 0.02, Kd 0.05 per degree, Ts 0.02 s",
+    # (4.8) as written: a plain integrator (no anti-windup) on the unfiltered measurement
+    _pid_factory("pid-thesis", lambda: THESIS_GAINS, anti_windup="none", derivative_filter_s=0.0),
+    "thesis (4.8) PID as written (no anti-windup): Kp 0.1143, Ki 0.02, Kd 0.05 per degree, Ts "
+    "0.02 s",
 )
 register("pi", _pid_factory("pi", lambda: TWIN_TUNED_GAINS["pi"]), "decoupled PI, twin-tuned gains")
 register(

@@ -13,7 +13,7 @@ import pytest
 
 import controllers
 from controllers.controller import Controller, ControllerFlag, check_duty, controller_flags
-from controllers.pid import TWIN_TUNED_GAINS, PidController, PidGains
+from controllers.pid import THESIS_GAINS, TWIN_TUNED_GAINS, PidController, PidGains
 from controllers.registry import controller_names, describe, make_controller, register
 from twin.errors import InvalidInput, InvalidParameter, UnknownName
 from twin.kinematics import bend_from_plane_angles
@@ -98,6 +98,32 @@ def test_registry_presets_use_their_gains():
     custom = make_controller("pid", gains=PidGains(kp=1.0), derivative_filter_s=0.0)
     assert isinstance(custom, PidController)
     assert custom.planes[0].gains.kp == 1.0 and custom.planes[0].derivative_filter_s == 0.0
+
+
+def test_the_thesis_pid_is_4_8_as_written_and_winds_up_where_the_lab_pid_does_not():
+    """``pid-thesis`` integrates every error while the duty saturates ((4.8) has no anti-windup),
+    so after a long saturated rise its command stays high when the error turns; the same gains
+    with conditional integration come off saturation at once (Fig 4.10's overshoot)."""
+    thesis = make_controller("pid-thesis")
+    plane = thesis.planes[0]
+    assert plane.anti_windup == "none" and plane.derivative_filter_s == 0.0
+    guarded = make_controller("pid-thesis", anti_windup="conditional")
+    reference = Reference(math.radians(50.0), math.pi / 2)  # the xz plane
+    for k in range(150):  # 3 s saturated below the target, 20 deg of error
+        m = TipMeasurement(
+            t_s=0.02 * k, valid=True, theta_rad=math.radians(30.0), phi_rad=math.pi / 2
+        )
+        thesis.update(m.t_s, m, reference)
+        guarded.update(m.t_s, m, reference)
+    assert thesis.planes[0].integral == pytest.approx(
+        THESIS_GAINS.ki * 0.02 * 150 * math.radians(20.0), rel=1e-9
+    )
+    assert guarded.planes[0].integral < 0.1 * thesis.planes[0].integral
+    # the target now 2 deg below the tip (the measurement unchanged: no derivative)
+    past = Reference(math.radians(28.0), math.pi / 2)
+    m = TipMeasurement(t_s=3.0, valid=True, theta_rad=math.radians(30.0), phi_rad=math.pi / 2)
+    assert thesis.update(3.0, m, past)[0] > 0.9  # still heating xz+ past the target
+    assert guarded.update(3.0, m, past)[0] == 0.0
 
 
 def test_unknown_controller_names_the_known_ones():

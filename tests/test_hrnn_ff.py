@@ -242,16 +242,15 @@ def test_camera_planar_step_feed_forward_plus_pi_does_not_overshoot(camera_plana
 
 @pytest.mark.slow
 @pytest.mark.render
-@pytest.mark.xfail(
-    strict=True,
-    reason="thesis Figs 4.10-4.12 (the PID heats xz+ more) came from the thesis PID's overshoot; "
-    "on the re-calibrated plant of issue 13 the thesis PID barely overshoots (0.09 deg) and xz+ "
-    "peaks at 66.50 C against the feed-forward's 66.74 C, though the feed-forward spends less "
-    "(28.6 J against 31.2 J over the four wires; docs/decisions.md 2026-12-20; issue 11)",
-)
 def test_camera_planar_step_feed_forward_keeps_xz_plus_cooler_than_the_pid(camera_planar_steps):
+    """Thesis Figs 4.10-4.12 through the cameras: the thesis PID ((4.8) as written, its
+    integrator winding up while the duty saturates) overshoots widely and heats xz+ well above
+    the feed-forward's peak (measured 11.6 deg, 72.3 C against 0.58 deg, 66.7 C). With the lab's
+    conditional integration the same gains overshot 0.10 deg and peaked at 66.5 C: the thesis'
+    result is its integrator's (docs/decisions.md 2026-12-20)."""
     ff, pid = camera_planar_steps["hrnn-ff"], camera_planar_steps["pid-thesis"]
-    assert ff["max_temperature_c"]["xz+"] < pid["max_temperature_c"]["xz+"]
+    assert pid["overshoot_deg"] > 5.0 > ff["overshoot_deg"]
+    assert ff["max_temperature_c"]["xz+"] + 3.0 < pid["max_temperature_c"]["xz+"]
 
 
 def _model_plane_plant(model: PairModel):  # type: ignore[no-untyped-def]

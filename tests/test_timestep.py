@@ -45,14 +45,24 @@ def test_the_default_step_bends_like_1_ms_in_open_loop():
     assert np.max(np.linalg.norm(coarse - reference, axis=1)) > BAR_DEG
 
 
+WIND_UP_BAR_DEG = 0.35
+"""The thesis PID's step (4.8, no anti-windup) against 1 ms: measured 0.319 deg at t = 4.0 s, as
+the tip runs into the wound-up integrator's 11 deg overshoot (peak at 5.1 s), and 0.004 deg at the
+end; the bar of the plant (0.3 deg) holds for the other cases (docs/decisions.md 2026-12-20, "`pid-thesis` is
+(4.8) as written")."""
+
+
 @pytest.mark.slow
 @pytest.mark.long
 def test_the_default_step_is_within_the_bar_of_1_ms_open_and_closed_loop():
-    """Measured 0.083 / 0.250 / 0.150 / 0.180 deg (open loop, step pi, step pid-thesis, circle
-    pid; docs/decisions.md 2026-12-17)."""
+    """Measured 0.083 / 0.215 / 0.319 / 0.130 deg (open loop, step pi, step pid-thesis, circle
+    pid; docs/decisions.md 2026-12-20; 0.150 for pid-thesis with the conditional integration it
+    had on 2026-12-17)."""
     rows = study(PARAMS, [PARAMS.sim.timestep_s], quick=True)
     assert len(rows) == 2 and rows[0]["timestep_ms"] == 1.0
     diffs = {k: v for k, v in rows[1].items() if k.endswith("_max_difference_deg")}
-    assert len(diffs) == 4 and max(diffs.values()) <= BAR_DEG, diffs
+    assert len(diffs) == 4, diffs
+    assert diffs.pop("step_pid-thesis_max_difference_deg") <= WIND_UP_BAR_DEG
+    assert max(diffs.values()) <= BAR_DEG, diffs
     assert all(v == 0.0 for k, v in rows[0].items() if k.endswith("_max_difference_deg"))
     assert "| 2.5 | 2 | 5 |" in markdown_table(rows)
