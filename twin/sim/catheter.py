@@ -271,7 +271,7 @@ class Twin:
             self._compliance,
         )  # fmt: skip
         d_temp = temperature - previous
-        sigma, eps = predictor, strain
+        eps = strain
         for k in range(1, n_sub + 1):
             t = previous + d_temp * (k / n_sub)
             sigma, predictor, eps = self._implicit.update(eps, t[:, None], predictor, compliance)

@@ -98,9 +98,9 @@ def begin_update(  # noqa: PLR0913 (MuJoCo's arrays, the loop's state and its ou
     ``ten_J``) at the positions the step started from, one physics step stale: q(k+1) = q(k) + h
     v(k+1) for hinges, so the present length is l(k) + h J(k) v(k+1), exact to second order in
     the step (3e-11 strain at h = 5 ms while the tip swings; recomputing with ``mj_tendon`` costs
-    half an ``mj_step``, docs/decisions.md); valid only straight after a step. ``strain_out`` eps = eps_p + (l
-    - l_straight) / L (2.9), ``predictor_out`` sigma = max(0, (eps - X) / C) of the kept
-    linearisation (3.19, 3.23). The network holds while the temperature moved less than
+    half an ``mj_step``, docs/decisions.md); valid only straight after a step. ``strain_out``
+    gets eps = eps_p + (l - l_straight) / L (2.9), ``predictor_out`` sigma = max(0, (eps - X) /
+    C) of the kept linearisation (3.19, 3.23). The network holds while the temperature moved less than
     ``hold_k`` since its last update and sigma less than ``hold_pa`` from ``stress_pa``; then the
     coupling is rewritten (:func:`write_coupling`) if ``coupling_stale`` or motor-coupled.
     Otherwise the update takes ceil(|dT|max / ``max_step_k``) sub-steps (at least one) and

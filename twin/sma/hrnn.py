@@ -455,12 +455,8 @@ class ThreePhaseHRNN:
 
     def __getstate__(self) -> dict[str, Any]:
         d = self.__dict__.copy()
-        for name in (
-            "_views",
-            "_kernel_arrays",
-            "_fraction_arrays",
-            "_d_f_m",
-        ):  # views would come back as copies
+        # views would come back as copies
+        for name in ("_views", "_kernel_arrays", "_fraction_arrays", "_d_f_m"):
             del d[name]
         return d
 
