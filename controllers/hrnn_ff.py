@@ -25,7 +25,8 @@ The look-ahead time per increment (``search_dt_s``) paces the passive tendon's c
 command enters each plane's PI as its feed-forward term, so the PI's anti-windup sees the sum. The
 HRNN part stays a feed-forward: T-hat integrates its own command, not the sum (on the sum, the dead
 zone's hold u = T-hat / c would integrate the PI's output, a second integrator), and it drops the
-lag term of (4.7), whose boost the PI's P term provides (:data:`RESIDUAL_FEEDFORWARD`). The PI's
+lag term of (4.7), whose boost the PI's P term provides, and its dead zone holds the last command
+instead of T-hat / c (:data:`RESIDUAL_FEEDFORWARD`). The PI's
 gains (:data:`RESIDUAL_GAINS`) are tuned with that feed-forward in the loop (``catheter-twin tune
 --kind hrnn-ff+pi``).
 
@@ -54,12 +55,17 @@ from twin.thermal.twolag import TwoLagThermal
 
 __all__ = [
     "FeedForwardSettings",
+    "DEAD_ZONE_HOLDS",
     "PlaneFeedForward",
     "HrnnFeedForwardController",
     "default_residual_gains",
     "RESIDUAL_GAINS",
     "RESIDUAL_FEEDFORWARD",
 ]
+
+
+DEAD_ZONE_HOLDS = ("temperature", "command")
+"""What the dead zone of Fig 4.4 may hold: see :attr:`FeedForwardSettings.dead_zone_hold`."""
 
 
 @dataclass(frozen=True)
@@ -78,6 +84,9 @@ class FeedForwardSettings:
         max_rise_k: Highest active rise the search tries [K] (default: c, 100 % duty).
         search_steps_per_period: Pair updates the look-ahead may spend per control period.
         max_temperature_step_k: Temperature change per HRNN update (chatter bound, 0.05 K).
+        dead_zone_hold: What the dead zone holds: "temperature", the thesis' u = T-hat / c
+            (Fig 4.4), or "command", the last command (bumpless), as in ``hrnn-ff+pi``
+            (:data:`RESIDUAL_FEEDFORWARD`).
     """
 
     theta_tol_deg: float = 0.5
@@ -89,8 +98,14 @@ class FeedForwardSettings:
     max_rise_k: float | None = None
     search_steps_per_period: int = 12
     max_temperature_step_k: float = 0.05
+    dead_zone_hold: str = "temperature"
 
     def __post_init__(self) -> None:
+        if self.dead_zone_hold not in DEAD_ZONE_HOLDS:
+            raise InvalidParameter(
+                f"FeedForwardSettings.dead_zone_hold = {self.dead_zone_hold!r}: expected one of "
+                f"{', '.join(DEAD_ZONE_HOLDS)}"
+            )
         if not (math.isfinite(self.k_temp_per_k) and self.k_temp_per_k >= 0):
             raise InvalidParameter(
                 f"FeedForwardSettings.k_temp_per_k = {self.k_temp_per_k!r}: must be >= 0"
@@ -110,8 +125,11 @@ class FeedForwardSettings:
             raise InvalidParameter("FeedForwardSettings.search_steps_per_period must be >= 1")
 
 
-RESIDUAL_FEEDFORWARD = FeedForwardSettings(k_temp_per_k=0.0, search_steps_per_period=6)
-"""The feed-forward of ``hrnn-ff+pi``: Table 4.1 without the lag term of (4.7), u = T_ff / c.
+RESIDUAL_FEEDFORWARD = FeedForwardSettings(
+    k_temp_per_k=0.0, search_steps_per_period=6, dead_zone_hold="command"
+)
+"""The feed-forward of ``hrnn-ff+pi``: Table 4.1 without the lag term of (4.7), u = T_ff / c, and a
+bumpless dead zone.
 
 K_temp (T_ff - T-hat) is a proportional boost on the model's thermal lag; with a PI on the
 residual, its P term on the measured error boosts the rise, and the two together saturated the
@@ -120,7 +138,14 @@ on seeds 1-3; without it, re-tuned, 0.07 and 0.10-0.14 deg; docs/decisions.md 20
 
 Without the boost T-hat reaches T_ff later, so both planes' look-aheads run most periods on the
 thesis step and the circle: 6 pair updates per plane and period (not 12) keep the controller's
-p99 under 2 ms (both planes at 12: about 3 ms)."""
+p99 under 2 ms (both planes at 12: about 3 ms).
+
+The dead zone holds the last command, not the thesis' u = T-hat / c: with a static command T-hat
+lags T_ff by the slow thermal mode, so the thesis' hold stepped the command down when the observer
+crept into the dead zone (0.014 duty, 1.1 K, 53 s into the thesis step on seed 2), a disturbance
+the residual PI then had to integrate through the hysteresis. Held, the steady-state theta error
+with the true tip as the sensor fell from 0.0067-0.0140 to 0.0045-0.0086 deg on seeds 1-3
+(docs/decisions.md 2026-12-22)."""
 
 
 class _Search:
@@ -234,7 +259,8 @@ class PlaneFeedForward:
         if abs(theta_ref_rad - theta_nn) <= math.radians(s.theta_tol_deg):  # step 1: dead zone
             self.in_dead_zone = True
             self.search = None
-            self.duty = np.clip(rise / c, 0.0, 1.0)
+            if s.dead_zone_hold == "temperature":  # else: the last command, bumpless
+                self.duty = np.clip(rise / c, 0.0, 1.0)
             return self.duty.copy()
         self.in_dead_zone = False
         active = 0 if theta_ref_rad > theta_nn else 1  # step 2
@@ -354,7 +380,10 @@ RESIDUAL_GAINS = PidGains(
 )
 """The residual PI of ``hrnn-ff+pi``, tuned with its feed-forward (:data:`RESIDUAL_FEEDFORWARD`)
 in the loop (per degree: Kp 0.142, Ki 0.078, a quarter and a half of the twin PI's 0.609, 0.170:
-the feed-forward carries the command, the PI only the model's error)."""
+the feed-forward carries the command, the PI only the model's error). Tuned while the dead zone
+still held T-hat / c; not re-tuned for the bumpless hold, since other gains only move the
+steady state within the hysteresis' stick-slip (Ki 0.5x, 2.2x, Kp 1.5x, 2x, docs/decisions.md
+2026-12-22)."""
 
 
 def default_residual_gains() -> PidGains:

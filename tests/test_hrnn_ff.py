@@ -78,6 +78,37 @@ def test_a_reference_inside_the_dead_zone_holds_the_temperatures(wire_model):
     np.testing.assert_allclose(u, rise / 78.0, rtol=1e-3)  # u = T-hat / c (4.5)
 
 
+def test_the_residual_feed_forwards_dead_zone_holds_its_last_command(wire_model):
+    """hrnn-ff+pi's dead zone (RESIDUAL_FEEDFORWARD) is bumpless: entering it with T-hat still
+    below T_ff keeps the command u = T_ff / c, where the thesis' hold u = T-hat / c steps it down
+    by the lag; both run the same look-ahead until then (docs/decisions.md 2026-12-22)."""
+    assert RESIDUAL_FEEDFORWARD.dead_zone_hold == "command"
+    bumpless = PlaneFeedForward(wire_model, PARAMS.thermal, RESIDUAL_FEEDFORWARD)
+    thesis = PlaneFeedForward(
+        wire_model,
+        PARAMS.thermal,
+        dataclasses.replace(RESIDUAL_FEEDFORWARD, dead_zone_hold="temperature"),
+    )
+    last = np.zeros(2)
+    for k in range(round(40.0 / TS)):  # the feed-forward alone, its observer as the angle
+        u_bumpless = bumpless.update(k * TS, math.radians(30.0))
+        u_thesis = thesis.update(k * TS, math.radians(30.0))
+        if bumpless.in_dead_zone:
+            break
+        np.testing.assert_array_equal(u_bumpless, u_thesis)
+        last = u_bumpless
+    assert bumpless.in_dead_zone and thesis.in_dead_zone and last[0] > 0.0
+    np.testing.assert_array_equal(u_bumpless, last)  # the command from before the dead zone
+    before = u_bumpless
+    rise = thesis.thermal.temperature_k - PARAMS.thermal.ambient_temperature_k
+    np.testing.assert_allclose(u_thesis, rise / 78.0)  # the thesis' hold, T-hat / c
+    assert u_thesis[0] < u_bumpless[0] - 1e-3  # ... which is a step down: T-hat lags T_ff
+    for j in range(1, 50):  # held while the reference stays inside the dead zone
+        np.testing.assert_array_equal(bumpless.update((k + j) * TS, math.radians(30.0)), before)
+    with pytest.raises(InvalidParameter, match="dead_zone_hold"):
+        FeedForwardSettings(dead_zone_hold="duty")
+
+
 def test_without_the_lag_term_the_command_is_the_static_t_ff_over_c(wire_model):
     """K_temp = 0 (hrnn-ff+pi's RESIDUAL_FEEDFORWARD): u = T_ff / c (4.5) while the estimate
     lags; Table 4.1's K_temp = 0.04 adds 0.04 (T_ff - T-hat) on top (4.7)."""
@@ -364,3 +395,66 @@ def test_camera_circle_feed_forward_plus_pi_meets_the_theta_bar_on_an_unseen_see
     regula falsi), where hrnn-ff+pi stays at 0.939-0.941 (docs/decisions.md 2026-12-19, "The
     load-line solve by Newton")."""
     assert camera_circles_seed_2["hrnn-ff+pi"]["rms_error_theta_deg"] <= 1.0
+
+
+@pytest.fixture(scope="module")
+def camera_steps_seed_3(tmp_path_factory):  # type: ignore[no-untyped-def]
+    """The thesis step (60, 45) through the cameras, scatter seed 3 (seen by neither the tuning
+    nor the identification), with hrnn-ff+pi and the tuned PI: name -> (summary, hold window of
+    the log: true theta, measured theta, reference [deg])."""
+    from twin.records.log import read_log
+    from twin.run.scenarios import make_scenario
+
+    folder = tmp_path_factory.mktemp("steps")
+    names = ("hrnn-ff+pi", "pi")
+    summaries = _camera_runs(make_scenario("step"), folder, names, plots=False, seed=3)
+    runs = {}
+    for name in names:
+        log, _ = read_log(folder / name / "log.h5")
+        hold = log["t_s"] >= log["t_s"][-1] - 10.0  # the summary's steady-state window
+        window = tuple(log[k][hold] for k in ("theta_deg", "theta_measured_deg", "theta_ref_deg"))
+        runs[name] = (summaries[name], window)
+    return runs
+
+
+def _mean_abs(a, b):  # type: ignore[no-untyped-def]
+    return float(np.mean(np.abs(a - b)))
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_camera_step_feed_forward_plus_pi_holds_the_measured_tip_closer_than_the_tuned_pi(
+    camera_steps_seed_3,
+):
+    """Issue 11's bar on the step, unseen seed 3: hrnn-ff+pi settles sooner than the tuned PI,
+    with a lower peak temperature, and holds the angle the cameras measure, the only one feedback
+    can act on, closer to the reference (measured: 5.6 vs 8.7 s, 69.2 vs 69.4 C; steady-state
+    error of the measured theta 0.002-0.005 vs 0.020-0.023 deg over three draws, and smaller on
+    all nine draws of seeds 1-3; docs/decisions.md 2026-12-22)."""
+    (ffpi, (_, ffpi_measured, ref)), (pi, (_, pi_measured, _)) = (
+        camera_steps_seed_3["hrnn-ff+pi"],
+        camera_steps_seed_3["pi"],
+    )
+    assert ffpi["settling_time_s"] < pi["settling_time_s"]
+    assert max(ffpi["max_temperature_c"].values()) < max(pi["max_temperature_c"].values())
+    assert _mean_abs(ffpi_measured, ref) < _mean_abs(pi_measured, ref)
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_camera_step_true_error_of_feed_forward_plus_pi_exceeds_the_pis_by_less_than_the_tracker(
+    camera_steps_seed_3,
+):
+    """The true steady-state theta error of hrnn-ff+pi exceeds the tuned PI's by less than the
+    tracker's own error at that pose: the two end at the cameras' resolution (the tracker reads
+    theta 0.002-0.016 deg high at the end of these runs). Measured on seed 3: 0.013 vs 0.015 deg,
+    tracker 0.012 deg; the worst of the unseen seeds, 2: 0.032 vs 0.018, tracker 0.016. A residual
+    integrator that hunts on the hysteresis (Ki doubled: 0.05-0.15 deg) fails it (docs/
+    decisions.md 2026-12-22)."""
+    (ffpi, (ffpi_true, ffpi_measured, _)), (pi, _) = (
+        camera_steps_seed_3["hrnn-ff+pi"],
+        camera_steps_seed_3["pi"],
+    )
+    tracker_error = _mean_abs(ffpi_measured, ffpi_true)
+    excess = ffpi["steady_state_error_theta_deg"] - pi["steady_state_error_theta_deg"]
+    assert excess < tracker_error
