@@ -252,3 +252,50 @@ def test_every_run_type_writes_one_summary_schema(tmp_path):
     # 2 s of a 60 deg step never settles: no steady-state error is claimed
     assert runs["step"]["settled"] is False
     assert runs["step"]["steady_state_error_theta_deg"] is None
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped raise
+def test_a_sigterm_a_finalizer_swallowed_still_ends_the_run_at_the_next_period(tmp_path):
+    """A signal handler runs wherever the main thread is; inside a finalizer (a ``__del__``, a
+    weak-reference callback) its Terminated is printed as "Exception ignored" and dropped. CI saw
+    ``hil`` drive the rig to its end after a SIGTERM that way. The request is kept, and the loop
+    raises it one period later (twin/run/interrupts.py)."""
+    import signal
+
+    from twin.run.interrupts import Terminated
+    from twin.run.scenarios import step_scenario
+
+    class SignalledInAFinalizer:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(10_000):  # the handler runs here, and its raise is dropped
+                pass
+
+    class Controller:
+        name = "signalled"
+
+        def reset(self) -> None:
+            self.k = 0
+
+        def update(self, t_s, measurement, reference):
+            self.k += 1
+            if self.k == 100:
+                SignalledInAFinalizer()  # made and finalized at once
+            return np.array([0.5, 0.0, 0.0, 0.0])
+
+    out = tmp_path / "run"
+    controller = Controller()
+    with pytest.raises(Terminated):
+        run_on_twin(
+            step_scenario(duration_s=10.0),
+            TwinParams(),
+            out,
+            controller,
+            sensor="truth",
+            neurons=small_material(),
+        )
+    assert controller.k == 100  # not one more decision
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["error"] == "terminated"
+    log, _ = read_log(out / "log.h5")
+    assert len(log["t_s"]) == 100

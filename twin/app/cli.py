@@ -88,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"catheter-twin: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        from twin.run.folder import Terminated
+        from twin.run.interrupts import Terminated
 
         terminated = isinstance(exc, Terminated)
         print(f"catheter-twin: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)

@@ -24,7 +24,7 @@ from twin.io.safety import SafetyGuard
 from twin.params import TwinParams
 from twin.run.experiment import run_experiment
 from twin.run.faults import FaultLimits, FaultMonitor
-from twin.run.folder import handling_signal
+from twin.run.interrupts import handling_signal
 from twin.run.pacing import RealTimePacer
 from twin.run.scenarios import Scenario
 from twin.run.sensors import make_sensor

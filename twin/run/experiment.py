@@ -32,7 +32,8 @@ from twin.records.metrics import (
 )
 from twin.records.plots import plot_run, plot_tracking
 from twin.records.video import VideoRecorder
-from twin.run.folder import run_header, sigterm_as_interrupt
+from twin.run.folder import run_header
+from twin.run.interrupts import sigterm_as_interrupt
 from twin.run.loop import ClosedLoopDrive, Drive, LoopResult, OpenLoopDrive, run_loop
 from twin.run.progress import resolve_progress
 from twin.run.scenarios import Scenario

@@ -1,4 +1,4 @@
-"""The run folder: its default name, the header every run writes, and a clean SIGTERM.
+"""The run folder: its default name and the header every run writes.
 
 A run folder holds ``log.h5`` (:mod:`twin.records.log`), ``summary.json``, plots and videos. The
 header (:func:`run_header`) puts what replays the run into the log's attributes (the model XML, the
@@ -9,10 +9,7 @@ the rig's orientation to gravity (``orientation``, ``gravity_m_s2``: ``rig.orien
 from __future__ import annotations
 
 import json
-import signal
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -26,15 +23,7 @@ __all__ = [
     "default_run_dir",
     "versions",
     "run_header",
-    "sigterm_as_interrupt",
-    "handling_signal",
-    "Terminated",
 ]
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program was: it unwinds like Ctrl-C (outputs zeroed, the run
-    folder closed) and the command line exits 143 (128 + 15) instead of 130."""
 
 
 def versions() -> dict[str, str]:
@@ -57,31 +46,6 @@ def default_run_dir(name: str, root: Path = Path("runs")) -> Path:
         k += 1
         path = base.with_name(f"{base.name}-{k}")
     return path
-
-
-@contextmanager
-def handling_signal(signum: int, handler: Any) -> Iterator[None]:
-    """``handler`` for ``signum`` inside the block, the previous one after (no-op off the main
-    thread, where Python cannot install handlers)."""
-    try:
-        previous = signal.signal(signum, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signum, previous)
-
-
-def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated
-
-
-def sigterm_as_interrupt() -> Any:
-    """Turn SIGTERM (``kill``) into :class:`Terminated` (a KeyboardInterrupt) so the run folder
-    is closed cleanly and the outputs zeroed."""
-    return handling_signal(signal.SIGTERM, _raise_terminated)
 
 
 def run_header(

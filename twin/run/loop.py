@@ -44,6 +44,7 @@ from twin.io.protocol import IOBackend, Sample
 from twin.io.safety import SafetyFlag, SafetyGuard
 from twin.measurement import Reference, TipMeasurement
 from twin.params import KELVIN_OFFSET, TENDON_NAMES
+from twin.run.interrupts import raise_if_terminated
 from twin.run.progress import progress_periods, resolve_progress
 from twin.thermal.observer import ThermalObserver
 
@@ -409,6 +410,7 @@ class ControlLoop:
         """
         self._check_running("step")
         try:
+            raise_if_terminated()  # a SIGTERM whose raise a finalizer swallowed (interrupts.py)
             safe = self._decide(final=False)
             if self._fault is not None:
                 self.close()

@@ -16,7 +16,7 @@ from pathlib import Path
 from twin.app.reproduce import experiment_names, reproduce
 from twin.params import ORIENTATIONS, load_params
 from twin.records.report import format_value, report_dict
-from twin.run.folder import sigterm_as_interrupt
+from twin.run.interrupts import sigterm_as_interrupt
 
 __all__ = ["register"]
 

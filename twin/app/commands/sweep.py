@@ -16,7 +16,7 @@ from twin.app.sweep import CASES_DIR, RESULTS_PARQUET, run_sweep
 from twin.app.sweep_cases import load_spec
 from twin.app.sweep_engines import ENGINES, check_engine, default_workers
 from twin.app.sweep_spec import Case, example_names
-from twin.run.folder import sigterm_as_interrupt
+from twin.run.interrupts import sigterm_as_interrupt
 
 __all__ = ["register"]
 
