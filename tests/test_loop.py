@@ -184,31 +184,45 @@ def test_log_datasets_carry_units_columns_and_flag_bits(tmp_path):
         assert "mujoco" in json.loads(f.attrs["versions_json"])
 
 
-def test_an_interrupted_closed_loop_run_keeps_its_plots_and_partial_metrics(tmp_path):
+class _HalfDutyActingAt:
+    """xz+ at half duty, running ``action`` inside its ``period``-th update."""
+
+    name = "acting"
+
+    def __init__(self, period: int, action) -> None:  # type: ignore[no-untyped-def]
+        self.period, self.action = period, action
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def update(self, t_s, measurement, reference):  # type: ignore[no-untyped-def]
+        self.k += 1
+        if self.k == self.period:
+            self.action()
+        return np.array([0.5, 0.0, 0.0, 0.0])
+
+
+def _closed_loop_step_10_s(out, controller):  # type: ignore[no-untyped-def]
+    """10 s of the step scenario on the twin (truth sensor, the small material) into ``out``."""
     from twin.run.scenarios import step_scenario
 
-    class Interrupting:
-        name = "interrupting"
+    return run_on_twin(
+        step_scenario(duration_s=10.0),
+        TwinParams(),
+        out,
+        controller,
+        sensor="truth",
+        neurons=small_material(),
+    )
 
-        def reset(self) -> None:
-            self.k = 0
 
-        def update(self, t_s, measurement, reference):
-            self.k += 1
-            if self.k == 100:
-                raise KeyboardInterrupt
-            return np.array([0.5, 0.0, 0.0, 0.0])
+def test_an_interrupted_closed_loop_run_keeps_its_plots_and_partial_metrics(tmp_path):
+    def interrupt() -> None:
+        raise KeyboardInterrupt
 
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
-        run_on_twin(
-            step_scenario(duration_s=10.0),
-            TwinParams(),
-            out,
-            Interrupting(),
-            sensor="truth",
-            neurons=small_material(),
-        )
+        _closed_loop_step_10_s(out, _HalfDutyActingAt(100, interrupt))
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["error"] == "interrupted"
     assert summary["partial_metrics"] and summary["duration_s"] == pytest.approx(1.96, abs=1e-9)
@@ -263,7 +277,6 @@ def test_a_sigterm_a_finalizer_swallowed_still_ends_the_run_at_the_next_period(t
     import signal
 
     from twin.run.interrupts import Terminated
-    from twin.run.scenarios import step_scenario
 
     class SignalledInAFinalizer:
         def __del__(self) -> None:
@@ -271,31 +284,37 @@ def test_a_sigterm_a_finalizer_swallowed_still_ends_the_run_at_the_next_period(t
             for _ in range(10_000):  # the handler runs here, and its raise is dropped
                 pass
 
-    class Controller:
-        name = "signalled"
-
-        def reset(self) -> None:
-            self.k = 0
-
-        def update(self, t_s, measurement, reference):
-            self.k += 1
-            if self.k == 100:
-                SignalledInAFinalizer()  # made and finalized at once
-            return np.array([0.5, 0.0, 0.0, 0.0])
-
     out = tmp_path / "run"
-    controller = Controller()
+    controller = _HalfDutyActingAt(100, SignalledInAFinalizer)  # made and finalized at once
     with pytest.raises(Terminated):
-        run_on_twin(
-            step_scenario(duration_s=10.0),
-            TwinParams(),
-            out,
-            controller,
-            sensor="truth",
-            neurons=small_material(),
-        )
+        _closed_loop_step_10_s(out, controller)
     assert controller.k == 100  # not one more decision
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["error"] == "terminated"
     log, _ = read_log(out / "log.h5")
     assert len(log["t_s"]) == 100
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped raise
+def test_a_sigterm_lost_outside_the_loop_survives_a_nested_block_and_is_raised_on_the_way_out():
+    """``reproduce`` wraps every run's block in its own: a request dropped between two runs must
+    not be cleared when the next run's block opens, and with no period to raise it, it is raised
+    where the outer block ends."""
+    import signal
+
+    from twin.run.interrupts import Terminated, sigterm_as_interrupt
+
+    class SignalledInAFinalizer:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(10_000):
+                pass
+
+    inner_ran = after_inner = False
+    with pytest.raises(Terminated):
+        with sigterm_as_interrupt():
+            SignalledInAFinalizer()  # between two runs: no loop is running
+            with sigterm_as_interrupt():  # the next run's block: opens with the request kept
+                inner_ran = True
+            after_inner = True
+    assert inner_ran and not after_inner  # raised where that block ended, not carried on

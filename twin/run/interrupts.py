@@ -71,12 +71,17 @@ def raise_if_terminated() -> None:
 @contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
     """Turn SIGTERM (``kill``) into :class:`Terminated` (a KeyboardInterrupt) so the run folder
-    is closed cleanly and the outputs zeroed. A request still pending when the block ends is
-    dropped with it."""
+    is closed cleanly and the outputs zeroed.
+
+    A request whose raise was dropped and that no control period raised by the end of the block
+    (it was lost outside the loop) is raised there, on the way out; a nested block (``reproduce``
+    runs one per run) leaves a pending request to its caller, never clears it on entry.
+    """
     global _pending
-    _pending = False
     try:
         with handling_signal(signal.SIGTERM, _raise_terminated):
             yield
-    finally:
-        _pending = False
+    except Terminated:
+        _pending = False  # delivered
+        raise
+    raise_if_terminated()
